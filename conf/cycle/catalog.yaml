@@ -1,0 +1,5 @@
+# An ingested trip: cycle=catalog cycle.trip_id=ID [cycle.catalog_dir=DIR]
+name: catalog
+kind: catalog
+trip_id: null
+catalog_dir: data/catalog

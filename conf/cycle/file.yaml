@@ -1,0 +1,4 @@
+# Any CSV/Parquet with time_s and speed_mps|speed_kmh|speed_mph: cycle=file cycle.path=PATH
+name: file
+kind: file
+path: null

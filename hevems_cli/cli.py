@@ -1,0 +1,152 @@
+"""`hev`: the command line. Stage subcommands hand everything after them to Hydra."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+
+import typer
+
+app = typer.Typer(
+    help="hev: energy management of power-split hybrid electric vehicles "
+    "(ingest logs, DP optimum, DDPG/DQL training, evaluation).",
+    no_args_is_help=True,
+    add_completion=False,
+)
+
+# Hydra parses these arguments; Typer must not touch them (not even --help)
+HYDRA_ARGS = {"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []}
+
+
+def _stage(name: str, help_text: str):
+    def command(ctx: typer.Context) -> None:
+        from hevems_cli.stage import run_hydra
+
+        run_hydra(name, list(ctx.args))
+
+    command.__doc__ = help_text
+    app.command(name, context_settings=HYDRA_ARGS, help=help_text)(command)
+
+
+_stage("simulate", "Run a controller (rule-based baseline) over a cycle: trajectory and summary.json.")
+_stage("ingest", "Field logs (10 Hz CAN/GPS .xlsx, CSV) -> validated 1 s Parquet trips and a catalog.")
+_stage("dp", "Dynamic programming: the globally optimal power split on a cycle (numba kernel).")
+_stage("train", "Train DDPG, expert-guided DDPG or DQL (Hydra sweeps with -m).")
+
+
+@app.command("eval", context_settings=HYDRA_ARGS,
+             help="Evaluate trained policies, DP and the rule baseline on CYCLE; figures and Table 3.")
+def eval_(ctx: typer.Context) -> None:
+    from hevems_cli.stage import run_hydra
+
+    args = list(ctx.args)
+    if args and not args[0].startswith("-") and "=" not in args[0]:
+        args = [f"cycle={args[0]}", *args[1:]]
+    run_hydra("eval", args)
+
+
+cycles_app = typer.Typer(help="List and inspect the shipped and ingested cycles.", invoke_without_command=True)
+app.add_typer(cycles_app, name="cycles")
+
+
+@cycles_app.callback()
+def cycles_list(ctx: typer.Context,
+                catalog_dir: str = typer.Option("data/catalog", help="catalog of ingested trips")) -> None:
+    """List the shipped standard cycles and the ingested trips."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from hevems_cli.cycles import Cycle, standard_names
+
+    print(f"{'name':<24} {'samples':>8} {'duration_s':>11} {'distance_km':>12} {'max_kmh':>8}  kind")
+    for name in standard_names():
+        i = Cycle.standard(name).info()
+        print(f"{name:<24} {i['samples']:>8} {i['duration_s']:>11.0f} {i['distance_km']:>12.3f} "
+              f"{i['max_speed_kmh']:>8.1f}  standard")
+    try:
+        from hevems_cli.catalog import list_trips
+
+        for row in list_trips(catalog_dir):
+            print(f"{row['name']:<24} {row['samples']:>8} {row['duration_s']:>11.0f} "
+                  f"{row['distance_km']:>12.3f} {row['max_speed_kmh']:>8.1f}  {row['kind']}")
+    except ImportError:
+        pass
+
+
+@cycles_app.command("show")
+def cycles_show(name: str, catalog_dir: str = typer.Option("data/catalog")) -> None:
+    """Figures and provenance of one cycle (standard name, named trip or trip id)."""
+    from hevems_cli.cycles import Cycle, standard_names
+    from hevems_cli.errors import HevError
+
+    try:
+        if name in standard_names():
+            cyc = Cycle.standard(name)
+        else:
+            from hevems_cli.catalog import resolve_named_trip
+
+            cyc = resolve_named_trip(name, catalog_dir)
+    except (HevError, ImportError) as exc:
+        print(f"hev cycles: error: {exc}", file=sys.stderr)
+        raise typer.Exit(2) from exc
+    info = cyc.info()
+    info["source"] = cyc.source
+    info["mean_speed_kmh"] = round(cyc.distance_km / max(cyc.duration_s, 1e-9) * 3600.0, 1)
+    info["idle_fraction"] = round(float((cyc.speed_mps < 0.1).mean()), 3)
+    info.update(cyc.metadata)
+    for k, v in info.items():
+        print(f"{k:>16}: {v}")
+
+
+@app.command("ui")
+def ui(port: int = typer.Option(5000, help="port of the MLflow UI"),
+       host: str = typer.Option("127.0.0.1")) -> None:
+    """Start the MLflow UI on the local tracking store."""
+    from hevems_cli.tracking import tracking_uri
+
+    uri = tracking_uri()
+    print(f"MLflow UI on http://{host}:{port} for {uri}")
+    raise typer.Exit(subprocess.call([sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri,
+                                      "--host", host, "--port", str(port)]))
+
+
+bench_app = typer.Typer(help="Benchmarks: a table with the machine, the command and the figures.")
+app.add_typer(bench_app, name="bench")
+
+
+def _bench(name: str, help_text: str):
+    def command(json_path: str = typer.Option(None, "--json", help="also write the figures to FILE"),
+                quick: bool = typer.Option(False, "--quick", help="a smaller, faster variant")) -> None:
+        module = importlib.import_module(f"hevems_cli.bench.{name}")
+        module.main(json_path=json_path, quick=quick)
+
+    bench_app.command(name, help=help_text)(command)
+
+
+_bench("dp", "DP kernel: numba vs numpy reference on UDDS, and the N*S*A scaling table.")
+_bench("ingest", "Ingest rows/s on an 8-hour 10 Hz log against pandas+openpyxl.")
+_bench("train", "Environment steps/s, updates/s and episodes to reach DP within 5% / 3%.")
+_bench("eval", "Per-step decision latency of exported policies.")
+
+
+@app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")
+def report(ctx: typer.Context) -> None:
+    module = importlib.import_module("pipelines.report")
+    module.cli(list(ctx.args))
+
+
+@app.command("export")
+def export(run_id: str, out: str = typer.Option(None, help="output folder (default exports/RUN_ID)")) -> None:
+    """Export a trained actor as TorchScript (and ONNX) with its normalisation baked in."""
+    module = importlib.import_module("hevems_cli.export")
+    module.main(run_id, out)
+
+
+def main() -> None:  # pragma: no cover
+    os.environ.setdefault("HYDRA_FULL_ERROR", "0")
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

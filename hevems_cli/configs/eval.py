@@ -1,0 +1,18 @@
+"""`hev eval` config schema (placeholder: filled in by the eval issue)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
+
+
+@dataclass
+class EvalConfig:
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    cycle: CycleConfig = field(default_factory=CycleConfig)
+    problem: ProblemConfig = field(default_factory=ProblemConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+
+
+SCHEMA = EvalConfig

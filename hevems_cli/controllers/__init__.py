@@ -1,0 +1,1 @@
+"""Controllers that are not learned: the rule-based baseline."""

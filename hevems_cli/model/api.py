@@ -1,0 +1,226 @@
+"""Array-level entry points to the powertrain kernels, shared by DP, the environment and evaluation.
+
+`prepare_steps` turns a cycle into per-step demand (with the infeasible-cycle check of SPEC §2);
+`step_table` evaluates every (step, engine power) pair once (what DP precomputes);
+`rollout` runs a closed-loop controller and returns the trajectory as a DataFrame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from hevems_cli.cycles import Cycle
+from hevems_cli.errors import InfeasibleCycleError
+from hevems_cli.model import powertrain as K
+from hevems_cli.model.powertrain import Powertrain
+
+# grid used to decide whether any action can serve a step, and to project infeasible actions
+FEASIBILITY_GRID_W = 250.0
+PROJECTION_GRID_W = 100.0
+
+
+@dataclass
+class CycleSteps:
+    """Per-step quantities of a cycle (n samples -> n - 1 steps), after any trace-miss clipping."""
+
+    name: str
+    time_s: np.ndarray  # start time of each step
+    dt_s: np.ndarray
+    v0_mps: np.ndarray
+    v1_mps: np.ndarray
+    vbar_mps: np.ndarray
+    accel_mps2: np.ndarray
+    force_n: np.ndarray
+    p_demand_w: np.ndarray
+    p_demand_requested_w: np.ndarray
+    trace_misses: int
+    distance_m: float
+
+    @property
+    def n(self) -> int:
+        return len(self.time_s)
+
+
+@njit(cache=True)
+def _demand_arrays(pt, v, t):
+    n = v.shape[0] - 1
+    vbar = np.empty(n)
+    acc = np.empty(n)
+    force = np.empty(n)
+    pd_ = np.empty(n)
+    for k in range(n):
+        vbar[k], acc[k], force[k], pd_[k] = K.wheel_demand(pt, v[k], v[k + 1], t[k + 1] - t[k])
+    return vbar, acc, force, pd_
+
+
+@njit(cache=True)
+def _deliverable(pt, vbar, force, pd_, grid):
+    out = np.zeros(K.SPLIT_FIELDS)
+    lam = np.ones(vbar.shape[0])
+    for k in range(vbar.shape[0]):
+        lam[k] = K.deliverable_fraction(pt, vbar[k], force[k], pd_[k], grid, out)
+    return lam
+
+
+def prepare_steps(pt: Powertrain, cycle: Cycle, trace_miss: bool = False) -> CycleSteps:
+    """Demand per step; raises `InfeasibleCycleError` unless `trace_miss` clips it instead."""
+    v, t = cycle.speed_mps, cycle.time_s
+    vbar, acc, force, pd_ = _demand_arrays(pt, v, t)
+    lam = _deliverable(pt, vbar, force, pd_, FEASIBILITY_GRID_W)
+    bad = np.flatnonzero(lam < 1.0)
+    if len(bad) and not trace_miss:
+        rows = [(float(t[k]), float(vbar[k]), float(pd_[k]), float(lam[k] * pd_[k])) for k in bad]
+        raise InfeasibleCycleError(cycle.name, rows)
+    requested = pd_.copy()
+    if len(bad):
+        force = force * lam
+        pd_ = pd_ * lam
+    dt = np.diff(t)
+    return CycleSteps(
+        name=cycle.name, time_s=t[:-1].copy(), dt_s=dt, v0_mps=v[:-1].copy(), v1_mps=v[1:].copy(),
+        vbar_mps=vbar, accel_mps2=acc, force_n=force, p_demand_w=pd_, p_demand_requested_w=requested,
+        trace_misses=int(len(bad)), distance_m=float(np.sum(vbar * dt)),
+    )
+
+
+@njit(cache=True)
+def _step_table(pt, vbar, force, pd_, dt, pe_grid, soc_probe):
+    n = vbar.shape[0]
+    a = pe_grid.shape[0]
+    fuel = np.zeros((n, a))
+    pb = np.zeros((n, a))
+    ok = np.zeros((n, a), dtype=np.bool_)
+    dsoc = np.zeros((n, a))
+    out = np.zeros(K.SPLIT_FIELDS)
+    for k in range(n):
+        for j in range(a):
+            K.power_split(pt, vbar[k], force[k], pd_[k], pe_grid[j], out)
+            fuel[k, j] = out[K.FUEL_GPS] * dt[k]
+            pb[k, j] = out[K.PB]
+            ok[k, j] = out[K.OK] > 0.5
+            rate = K.soc_rate(pt, out[K.PB], soc_probe)
+            if np.isnan(rate):
+                ok[k, j] = False
+                dsoc[k, j] = 0.0
+            else:
+                dsoc[k, j] = rate * dt[k]
+    return fuel, pb, ok, dsoc
+
+
+def step_table(pt: Powertrain, steps: CycleSteps, pe_grid_w: np.ndarray, soc_probe: float = 0.6):
+    """Every (step, action) once: fuel g, battery power W, static feasibility, SoC change.
+
+    SoC change is exact for the constant battery (it does not depend on SoC); for the table
+    battery it is evaluated at `soc_probe` and callers must use `soc_rate` per SoC instead.
+    """
+    return _step_table(
+        pt, steps.vbar_mps, steps.force_n, steps.p_demand_w, steps.dt_s,
+        np.ascontiguousarray(pe_grid_w, dtype=float), float(soc_probe),
+    )
+
+
+TRAJECTORY_COLUMNS = [
+    "time_s", "speed_mps", "accel_mps2", "p_demand_w", "p_engine_requested_w", "p_engine_w",
+    "engine_speed_radps", "engine_torque_nm", "mg1_speed_radps", "mg1_torque_nm", "mg2_speed_radps",
+    "mg2_torque_nm", "p_mg1_el_w", "p_mg2_el_w", "p_battery_w", "p_brake_w", "soc", "soc_next",
+    "fuel_rate_gps", "fuel_g", "cost", "feasible",
+]
+
+
+@njit(cache=True)
+def _evaluate_fixed(pt, vbar, force, pd_, dt, pe, soc0, soc_ref, delta, grid):
+    """Open-loop actions with projection; rows follow TRAJECTORY_COLUMNS[3:] order (see rollout)."""
+    n = vbar.shape[0]
+    rec = np.zeros((n, 16))
+    out = np.zeros(K.SPLIT_FIELDS)
+    soc = soc0
+    for k in range(n):
+        a = K.project_action(pt, vbar[k], force[k], pd_[k], dt[k], pe[k], soc, grid, out)
+        feasible = a >= 0.0
+        if not feasible:
+            a = 0.0
+        _, nxt, fuel = K.step_outcome(pt, vbar[k], force[k], pd_[k], dt[k], a, soc, out)
+        rec[k, 0] = out[K.PE]
+        rec[k, 1] = out[K.WE]
+        rec[k, 2] = out[K.TE]
+        rec[k, 3] = out[K.W_MG1]
+        rec[k, 4] = out[K.T_MG1]
+        rec[k, 5] = out[K.W_MG2]
+        rec[k, 6] = out[K.T_MG2]
+        rec[k, 7] = out[K.P_MG1_EL]
+        rec[k, 8] = out[K.P_MG2_EL]
+        rec[k, 9] = out[K.PB]
+        rec[k, 10] = out[K.P_BRAKE]
+        rec[k, 11] = soc
+        rec[k, 12] = nxt
+        rec[k, 13] = out[K.FUEL_GPS]
+        rec[k, 14] = fuel
+        rec[k, 15] = K.stage_cost(fuel, nxt, soc_ref, delta) if feasible else np.inf
+        soc = nxt
+    return rec
+
+
+def _frame(steps: CycleSteps, requested: np.ndarray, rec: np.ndarray) -> pd.DataFrame:
+    df = pd.DataFrame(
+        {
+            "time_s": steps.time_s,
+            "speed_mps": steps.vbar_mps,
+            "accel_mps2": steps.accel_mps2,
+            "p_demand_w": steps.p_demand_w,
+            "p_engine_requested_w": requested,
+        }
+    )
+    names = TRAJECTORY_COLUMNS[5:-1]
+    for i, c in enumerate(names):
+        df[c] = rec[:, i]
+    df["feasible"] = np.isfinite(df["cost"].to_numpy())
+    return df
+
+
+def evaluate_actions(pt: Powertrain, steps: CycleSteps, pe_w: np.ndarray, soc0: float, soc_ref: float,
+                     delta: float) -> pd.DataFrame:
+    """Apply a fixed engine-power sequence (projected to feasibility step by step)."""
+    pe = np.ascontiguousarray(pe_w, dtype=float)
+    rec = _evaluate_fixed(pt, steps.vbar_mps, steps.force_n, steps.p_demand_w, steps.dt_s, pe,
+                          float(soc0), float(soc_ref), float(delta), PROJECTION_GRID_W)
+    return _frame(steps, pe, rec)
+
+
+def rollout(pt: Powertrain, steps: CycleSteps, policy, soc0: float, soc_ref: float, delta: float) -> pd.DataFrame:
+    """Closed loop: `policy(k, soc) -> engine power W` at each step, projected to feasibility."""
+    n = steps.n
+    requested = np.zeros(n)
+    rec = np.zeros((n, 16))
+    out = K.new_split_buffer()
+    soc = float(soc0)
+    for k in range(n):
+        req = float(policy(k, soc))
+        requested[k] = req
+        one = _evaluate_fixed(
+            pt, steps.vbar_mps[k:k + 1], steps.force_n[k:k + 1], steps.p_demand_w[k:k + 1],
+            steps.dt_s[k:k + 1], np.array([req]), soc, float(soc_ref), float(delta), PROJECTION_GRID_W,
+        )
+        rec[k] = one[0]
+        soc = float(one[0, 12])
+    del out
+    return _frame(steps, requested, rec)
+
+
+def trajectory_figures(df: pd.DataFrame, distance_m: float, fuel_density_kgpl: float) -> dict:
+    """Headline figures of a trajectory: fuel g, L/100 km, US MPG, final SoC, cost."""
+    fuel_g = float(df["fuel_g"].sum())
+    dist_km = distance_m / 1000.0
+    l_per_100km = fuel_g / (fuel_density_kgpl * 1000.0) / dist_km * 100.0 if dist_km > 0 else float("nan")
+    return {
+        "fuel_g": fuel_g,
+        "fuel_l_per_100km": l_per_100km,
+        "mpg": 235.215 / l_per_100km if l_per_100km > 0 else float("inf"),
+        "soc_final": float(df["soc_next"].iloc[-1]),
+        "cost_total": float(df["cost"].sum()),
+        "distance_km": dist_km,
+        "infeasible_steps": int((~df["feasible"]).sum()),
+    }

@@ -1,0 +1,49 @@
+"""`hev simulate`: a closed-loop controller (the rule-based baseline) over one cycle."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from hevems_cli.configs.simulate import SimulateConfig
+from hevems_cli.controllers.rule import rule_policy
+from hevems_cli.cycles import load_cycle
+from hevems_cli.io import write_parquet_atomic
+from hevems_cli.model.api import prepare_steps, rollout, trajectory_figures
+from hevems_cli.model.build import build_powertrain, model_hash
+from hevems_cli.plots import plot_power_split, plot_soc
+from hevems_cli.tracking import StageRun
+
+
+def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
+    t0 = time.perf_counter()
+    cycle = load_cycle(cfg.cycle)
+    pt = build_powertrain(cfg.vehicle)
+    steps = prepare_steps(pt, cycle, cfg.problem.trace_miss)
+    policy = rule_policy(cfg.controller, steps, pt.pe_max_w)
+    p = cfg.problem
+    traj = rollout(pt, steps, policy, p.soc_initial, p.soc_ref, p.delta)
+    figures = trajectory_figures(traj, steps.distance_m, cfg.vehicle.fuel_density_kgpl)
+    meta = {"cycle": cycle.name, "controller": cfg.controller.name, "vehicle": cfg.vehicle.name,
+            "model_hash": model_hash(cfg.vehicle), "cycle_hash": cycle.content_hash()}
+    path = write_parquet_atomic(traj, out_dir / "trajectory.parquet", meta)
+    run.input_hash("cycle", cycle.content_hash())
+    run.input_hash("model", meta["model_hash"])
+    run.log_artifact(path)
+    if cfg.plots:
+        for fig in (plot_soc({cfg.controller.name: traj}, out_dir / "soc.png", f"SoC on {cycle.name}"),
+                    plot_power_split({cfg.controller.name: traj}, out_dir / "power_split.png",
+                                     f"Power split on {cycle.name}")):
+            run.log_artifact(fig, "plots")
+    summary = {
+        "cycle": cycle.name,
+        "controller": cfg.controller.name,
+        "steps": steps.n,
+        "trace_misses": steps.trace_misses,
+        **figures,
+        "wall_s": time.perf_counter() - t0,
+    }
+    print(f"{cycle.name}: {figures['fuel_g']:.1f} g, {figures['fuel_l_per_100km']:.3f} L/100 km, "
+          f"{figures['mpg']:.1f} mpg, SoC {p.soc_initial:.3f} -> {figures['soc_final']:.3f}, "
+          f"{figures['distance_km']:.2f} km")
+    return summary
