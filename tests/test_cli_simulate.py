@@ -112,3 +112,21 @@ def test_cycles_lists_the_shipped_cycles():
     assert "1370" in line and "11.990" in line
     show = runner.invoke(app, ["cycles", "show", "hwfet"])
     assert show.exit_code == 0 and "16.507" in show.output
+
+
+def test_multirun_has_one_parent_and_a_child_per_job_and_survives_a_failing_job(workdir):
+    from mlflow.tracking import MlflowClient
+
+    res = _hev("simulate", "-m", "cycle=nycc,us06", "plots=false", f"hydra.sweep.dir={workdir}/sweep",
+               cwd=workdir)
+    assert res.returncode == 0, res.stderr
+    client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("hev-simulate")
+    runs = client.search_runs([exp.experiment_id])
+    parents = [r for r in runs if "mlflow.parentRunId" not in r.data.tags]
+    children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
+    assert len(parents) == 1 and len(children) == 2
+    assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parents[0].info.run_id}
+    by_cycle = {r.data.params["cycle.name"]: r.info.status for r in children}
+    assert by_cycle == {"nycc": "FINISHED", "us06": "FAILED"}
+    assert (workdir / "sweep/0/summary.json").exists() and not (workdir / "sweep/1/summary.json").exists()

@@ -1,9 +1,9 @@
 # Hydra's own settings shared by every stage: outputs under the working directory,
 # no chdir, the MLflow parent-run callback for multiruns.
 run:
-  dir: outputs/${hydra:job.name}/${now:%Y-%m-%d_%H-%M-%S-%f}
+  dir: outputs/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S-%f}
 sweep:
-  dir: multirun/${hydra:job.name}/${now:%Y-%m-%d_%H-%M-%S-%f}
+  dir: multirun/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S-%f}
   subdir: ${hydra:job.num}
 job:
   chdir: false
