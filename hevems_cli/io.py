@@ -44,8 +44,10 @@ def write_json_atomic(path: Path, obj) -> Path:
     return _atomic(path, lambda p: p.write_text(json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n"))
 
 
-def write_parquet_atomic(df: pd.DataFrame, path: Path, metadata: dict | None = None) -> Path:
-    """Parquet with units in column names and provenance in the file's key-value metadata."""
+def write_parquet_atomic(df: pd.DataFrame, path: Path, metadata: dict | None = None, **options) -> Path:
+    """Parquet with units in column names and provenance in the file's key-value metadata.
+
+    `options` go to `pyarrow.parquet.write_table` (e.g. compression="zstd")."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -54,7 +56,7 @@ def write_parquet_atomic(df: pd.DataFrame, path: Path, metadata: dict | None = N
         meta = dict(table.schema.metadata or {})
         meta.update({str(k).encode(): str(v).encode() for k, v in metadata.items()})
         table = table.replace_schema_metadata(meta)
-    return _atomic(path, lambda p: pq.write_table(table, p))
+    return _atomic(path, lambda p: pq.write_table(table, p, **options))
 
 
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:

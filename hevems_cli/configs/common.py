@@ -11,6 +11,9 @@ class VehicleConfig:
 
     name: str = "prius"
     maps_dir: str = "data/maps/prius_thsii_lian"
+    # layout of maps_dir: "thsii" (prius_thsii_lian tables) | "advisor" (NREL ADVISOR tables, see
+    # hevems_cli/model/advisor_maps.py and docs/vehicles.md)
+    map_format: str = "thsii"
     mass_kg: float = 1325.0
     rolling_coeff: float = 0.012
     drag_coeff: float = 0.26

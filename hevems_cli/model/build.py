@@ -18,6 +18,7 @@ import pandas as pd
 
 from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.errors import InputError
+from hevems_cli.model import advisor_maps
 from hevems_cli.model.powertrain import Powertrain
 from hevems_cli.paths import resolve_input
 
@@ -98,14 +99,24 @@ def _build_cached(cfg_json: str) -> Powertrain:
     maps = resolve_input(cfg.maps_dir)
     if not maps.is_dir():
         raise InputError(f"vehicle.maps_dir: no such folder '{cfg.maps_dir}'")
+    if cfg.map_format not in ("thsii", "advisor"):
+        raise InputError(f"vehicle.map_format: '{cfg.map_format}' is not one of thsii, advisor")
     try:
-        n_axis, t_axis, bsfc = _read_map(maps / "engine_bsfc_map_gpkWh.csv")
+        if cfg.map_format == "advisor":
+            am = advisor_maps.load(maps)
+            n_axis, t_axis, bsfc = am.bsfc_n_rpm, am.bsfc_t_nm, am.bsfc_gpkwh
+            tw, tmax = am.tmax_w_radps, am.tmax_nm
+            g1, m2 = am.mg1_tmax, am.mg2_tmax
+            e1n, e1t, e1 = am.mg1_eta_n_rpm, am.mg1_eta_t_nm, am.mg1_eta
+            e2n, e2t, e2 = am.mg2_eta_n_rpm, am.mg2_eta_t_nm, am.mg2_eta
+        else:
+            n_axis, t_axis, bsfc = _read_map(maps / "engine_bsfc_map_gpkWh.csv")
+            tw, tmax = _engine_tmax(maps)
+            g1 = pd.read_csv(maps / "generator_MG1_max_torque.csv").to_numpy(float)
+            m2 = pd.read_csv(maps / "motor_MG2_max_torque.csv").to_numpy(float)
+            e1n, e1t, e1 = _read_map(maps / "generator_MG1_eta_quarter_map.csv")
+            e2n, e2t, e2 = _read_map(maps / "motor_MG2_eta_quarter_map.csv")
         w_axis = n_axis * RPM
-        tw, tmax = _engine_tmax(maps)
-        g1 = pd.read_csv(maps / "generator_MG1_max_torque.csv").to_numpy(float)
-        m2 = pd.read_csv(maps / "motor_MG2_max_torque.csv").to_numpy(float)
-        e1n, e1t, e1 = _read_map(maps / "generator_MG1_eta_quarter_map.csv")
-        e2n, e2t, e2 = _read_map(maps / "motor_MG2_eta_quarter_map.csv")
     except FileNotFoundError as exc:
         raise InputError(f"vehicle.maps_dir '{cfg.maps_dir}': missing map file {exc.filename}") from exc
 
@@ -129,7 +140,14 @@ def _build_cached(cfg_json: str) -> Powertrain:
     table = cfg.battery_model == "table"
     if cfg.battery_model not in ("constant", "table"):
         raise InputError(f"vehicle.battery_model: '{cfg.battery_model}' is not one of constant, table")
-    bt = pd.read_csv(maps / cfg.battery_table_file) if table else None
+    if table and cfg.map_format == "advisor":
+        try:  # per-module ADVISOR table, scaled to the pack
+            bt = advisor_maps.battery_table(maps / cfg.battery_table_file,
+                                            advisor_maps.scalar(maps, "ess_module_num"))
+        except FileNotFoundError as exc:
+            raise InputError(f"vehicle.maps_dir '{cfg.maps_dir}': missing map file {exc.filename}") from exc
+    else:
+        bt = pd.read_csv(maps / cfg.battery_table_file) if table else None
     if bt is not None:
         bs0, bds = _uniform(bt["SoC"].to_numpy(float), "battery SoC axis")
         voc_t = bt["Voc_V"].to_numpy(float)
