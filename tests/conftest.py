@@ -15,3 +15,35 @@ def workdir(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     return tmp_path
+
+
+# --- hev ingest helpers (prefixed ingest_) -----------------------------------------------------
+INGEST_BASE_FILE = "data/realworld/cmap/4115957_1/2007-04-09.csv"
+INGEST_BASE_TRIP = "cmap_4115957_1_20070409T185216"  # 377 s, 6.8 km, no drop-outs
+
+
+@pytest.fixture(scope="session")
+def ingest_cmap_trip():
+    """A real CMAP trip (1 Hz Cycle) cut from its raw day file by the ingest code itself."""
+    from pathlib import Path
+
+    from hevems_cli.cycles import Cycle
+    from hevems_cli.ingest.process import process_file
+    from hevems_cli.paths import REPO_ROOT
+    from pipelines.ingest import load_source
+
+    res = process_file(Path(REPO_ROOT / INGEST_BASE_FILE), load_source("cmap"), "fastexcel",
+                       {"file": INGEST_BASE_FILE, "sha256": "-", "config_sha256": "-"})
+    trip = next(t for t in res.trips if t.trip_id == INGEST_BASE_TRIP)
+    return Cycle(trip.trip_id, trip.frame["time_s"].to_numpy(), trip.frame["speed_mps"].to_numpy(),
+                 metadata=trip.metadata)
+
+
+@pytest.fixture(scope="session")
+def ingest_base_log(ingest_cmap_trip):
+    """A clean synthetic 10 Hz CAN/GPS log (logger headers and units) following that trip."""
+    import datetime as dt
+
+    from hevems_cli.ingest.generate import make_log
+
+    return make_log(ingest_cmap_trip, dt.datetime(2007, 4, 9, 18, 52, 16), seed=0)

@@ -1,18 +1,118 @@
-"""`hev ingest` config schema (placeholder: filled in by the ingest issue)."""
+"""`hev ingest` config schema: a logger source (column mapping + thresholds) and the run options.
+
+`source` comes from the config group `conf/ingest/source/` (cmap, can10hz, all). Each mapped channel
+is keyed by its canonical SI name (the output column name, units in the name), so a message about
+a missing or inconsistent column can name both the logger's column and the mapping key.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
+from hevems_cli.configs.common import TrackingConfig
+
+
+@dataclass
+class ChannelConfig:
+    """One logger column: its header text and the unit its numbers are in (see units.py)."""
+
+    column: str = ""
+    unit: str = ""
+
+
+@dataclass
+class TimeConfig:
+    """The time column: datetimes (Excel date cells, ISO text) or numbers in `unit` since a start."""
+
+    column: str = "timestamp"
+    kind: str = "datetime"  # datetime | seconds
+    unit: str = "s"  # for kind=seconds: s | ms
+    format: str | None = None  # strftime format of text datetimes; None: ISO 8601
+
+
+@dataclass
+class ValidateConfig:
+    """Plausibility limits: a sample outside them is flagged and removed (a drop-out to repair)."""
+
+    speed_max_kmh: float = 250.0
+    accel_max_mps2: float = 10.0
+    # a GPS fix farther than this from the median of its neighbours (5 s window) is a jump
+    gps_jump_m: float = 50.0
+    # more flagged samples than this fraction of a file means the file is wrong, not a few samples
+    max_flagged_fraction: float = 0.05
+    # speed integrated over the file vs. a reference channel (logged distance, logged acceleration,
+    # GPS path): a ratio outside [1/(1+tol), 1+tol] is a unit mismatch and rejects the file
+    consistency_tol: float = 0.15
+    # the reference must cover at least this much driving to be a fair test
+    consistency_min_km: float = 0.5
+
+
+@dataclass
+class SegmentConfig:
+    """How a log becomes trips (docs/ingest.md, "Segmentation")."""
+
+    trip_gap_s: float = 300.0  # no samples for longer than this: the trip ended (parked)
+    repair_max_s: float = 10.0  # drop-outs up to this are interpolated; longer ones split the trip
+    standstill_s: float = 600.0  # standing still longer than this ends a trip
+    standstill_speed_mps: float = 0.3
+    idle_keep_s: float = 10.0  # idle kept at each side of a standstill split
+    min_duration_s: float = 60.0  # shorter trips are dropped (and counted)
+    min_distance_km: float = 0.1
+
+
+@dataclass
+class SourceConfig:
+    """A logger's file layout, column mapping and units, and the thresholds that suit it."""
+
+    name: str = "can10hz"
+    description: str = ""
+    input: str = "data/raw/can10hz_sample"  # default input (file or folder), resolved like any input
+    patterns: list[str] = field(default_factory=lambda: ["*.xlsx", "*.csv"])
+    recursive: bool = True
+    vehicle_id_from: str = "stem_prefix"  # dir | stem | stem_prefix (text before the first '_') | fixed
+    vehicle_id: str | None = None  # for vehicle_id_from=fixed
+    time: TimeConfig = field(default_factory=TimeConfig)
+    # canonical SI name -> logger column; speed_mps is required, everything else optional
+    columns: dict[str, ChannelConfig] = field(default_factory=dict)
+    required: list[str] = field(default_factory=lambda: ["speed_mps"])
+    csv_separator: str = ","
+    sheets: list[str] = field(default_factory=list)  # empty: every sheet, in workbook order
+    resample_dt_s: float = 1.0
+    validate: ValidateConfig = field(default_factory=ValidateConfig)
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+
+
+@dataclass
+class IngestOptions:
+    strict: bool = False  # stop at the first bad file (exit code 2) instead of quarantining it
+    reader: str = "fastexcel"  # fastexcel (calamine) | openpyxl (slow; kept for the benchmark)
+    progress: bool = True
+    plots: bool = True
+    # what `source=all` ingests, each with its own conf/ingest/source/<name>.yaml
+    all_sources: list[str] = field(default_factory=lambda: ["cmap", "can10hz"])
 
 
 @dataclass
 class IngestConfig:
-    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
-    cycle: CycleConfig = field(default_factory=CycleConfig)
-    problem: ProblemConfig = field(default_factory=ProblemConfig)
+    source: SourceConfig = field(default_factory=SourceConfig)
+    input: str | None = None  # file or folder; None: the source's shipped logs
+    output: str = "data/catalog"
+    ingest: IngestOptions = field(default_factory=IngestOptions)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
 
 SCHEMA = IngestConfig
+
+
+def _register_resolver() -> None:
+    # conf/ingest.yaml adds conf/ingest to Hydra's search path so that the group is `source=`
+    # (as the CLI contract says) while its files live in conf/ingest/source/
+    from omegaconf import OmegaConf
+
+    from hevems_cli.paths import CONF_DIR
+
+    if not OmegaConf.has_resolver("hev_conf_dir"):
+        OmegaConf.register_new_resolver("hev_conf_dir", lambda: CONF_DIR.as_posix())
+
+
+_register_resolver()

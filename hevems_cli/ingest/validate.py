@@ -1,0 +1,263 @@
+"""Validate a file's samples: time order, duplicates, physically impossible values, GPS jumps.
+
+Fatal (the file is rejected, nothing of it is written): time going backwards, too many impossible
+samples (a unit or mapping error rather than a few glitches). Repairable: exact duplicate rows and
+repeated time stamps are dropped; an impossible speed, an isolated acceleration spike or a GPS jump
+is flagged and removed, so that it becomes a drop-out for the segmentation/repair step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+
+import numpy as np
+
+from hevems_cli.configs.ingest import SourceConfig
+from hevems_cli.ingest.problems import BadFile
+from hevems_cli.ingest.readers import RawLog
+from hevems_cli.ingest.units import ratio_hint
+
+EARTH_RADIUS_M = 6371008.8
+
+
+@dataclass
+class CleanLog:
+    """Samples in strictly increasing time; flagged values are NaN."""
+
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    channels: dict[str, np.ndarray]
+    period_s: float  # nominal sample period (median step)
+    counts: dict[str, int] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def fmt_time(t: float, is_datetime: bool) -> str:
+    if not is_datetime:
+        return f"{t:.2f} s"
+    return datetime.fromtimestamp(t, tz=UTC).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
+
+
+def _drop_duplicates(raw: RawLog, notes: list[str], counts: dict) -> np.ndarray:
+    """Indices to keep: the first of each time stamp; exact copies are counted apart from clashes."""
+    t = raw.time_s
+    same = np.flatnonzero(np.diff(t) == 0) + 1
+    keep = np.ones(len(t), dtype=bool)
+    keep[same] = False
+    exact = 0
+    if len(same):
+        # equal to the previous row in every mapped channel (NaN equal to NaN): a logger repeat
+        eq = np.ones(len(same), dtype=bool)
+        for arr in raw.channels.values():
+            a, b = arr[same], arr[same - 1]
+            eq &= (a == b) | (np.isnan(a) & np.isnan(b))
+        exact = int(eq.sum())
+        clash = len(same) - exact
+        if exact:
+            notes.append(f"dropped {exact} duplicated row(s) (first at {raw.where(int(same[eq][0]))})")
+        if clash:
+            i = int(same[~eq][0])
+            notes.append(f"dropped {clash} row(s) repeating a time stamp with different values "
+                         f"(first at {raw.where(i)}); kept the first of each")
+    counts["duplicates_dropped"] = exact
+    counts["duplicate_times_dropped"] = len(same) - exact
+    return keep
+
+
+def _check_order(raw: RawLog, column: str) -> None:
+    d = np.diff(raw.time_s)
+    back = np.flatnonzero(d < 0)
+    if len(back):
+        i = int(back[0]) + 1
+        dt = -float(d[i - 1])
+        raise BadFile(
+            f"{raw.path}: time goes backwards at {raw.where(i)}: {fmt_time(raw.time_s[i], raw.start_is_datetime)} "
+            f"after {fmt_time(raw.time_s[i - 1], raw.start_is_datetime)} (by {dt:.3g} s; {len(back)} such step(s))",
+            row=int(raw.row[i]), column=column,
+        )
+
+
+def _spikes(t: np.ndarray, v: np.ndarray, limit: float) -> np.ndarray:
+    """Samples whose acceleration into and out of them both exceed `limit` with opposite signs."""
+    ok = np.flatnonzero(np.isfinite(v))
+    flag = np.zeros(len(v), dtype=bool)
+    if len(ok) < 3:
+        return flag
+    a = np.diff(v[ok]) / np.diff(t[ok])
+    a_in, a_out = a[:-1], a[1:]
+    spike = (np.abs(a_in) > limit) & (np.abs(a_out) > limit) & (np.sign(a_in) != np.sign(a_out))
+    flag[ok[1:-1][spike]] = True
+    return flag
+
+
+def _rolling_median(x: np.ndarray, half: int) -> np.ndarray:
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    pad = np.pad(x, half, mode="edge")
+    return np.median(sliding_window_view(pad, 2 * half + 1), axis=1)
+
+
+def _gps_jumps(raw: RawLog, t: np.ndarray, lat: np.ndarray, lon: np.ndarray, period: float,
+               jump_m: float) -> np.ndarray:
+    """Fixes farther than `jump_m` from the median of a 5 s window around them (or off the globe)."""
+    flag = (np.abs(lat) > 90) | (np.abs(lon) > 180) | ((lat == 0) & (lon == 0))
+    ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon) & ~flag)
+    if len(ok) < 5:
+        return flag
+    half = max(2, int(round(2.5 / max(period, 1e-3))))
+    mlat = _rolling_median(lat[ok], half)
+    mlon = _rolling_median(lon[ok], half)
+    dy = np.radians(lat[ok] - mlat) * EARTH_RADIUS_M
+    dx = np.radians(lon[ok] - mlon) * EARTH_RADIUS_M * np.cos(np.radians(mlat))
+    flag[ok[np.hypot(dx, dy) > jump_m]] = True
+    return flag
+
+
+def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
+    notes = list(raw.notes)
+    counts: dict[str, int] = {}
+    _check_order(raw, src.time.column)
+    keep = _drop_duplicates(raw, notes, counts)
+    t = raw.time_s[keep]
+    if len(t) < 2:
+        raise BadFile(f"{raw.path}: fewer than 2 samples after dropping duplicates")
+    chans = {k: v[keep].copy() for k, v in raw.channels.items()}
+    rows = raw.row[keep]
+    v = chans.pop("speed_mps")
+    steps = np.diff(t)
+    period = float(np.median(steps))
+    vc = src.validate
+
+    missing = int(np.isnan(v).sum())
+    vmax = vc.speed_max_kmh / 3.6
+    out_of_range = np.isfinite(v) & ((v < 0) | (v > vmax))
+    spikes = _spikes(t, np.where(out_of_range, np.nan, v), vc.accel_max_mps2)
+    flagged = out_of_range | spikes
+    n_valid = max(int(np.isfinite(v).sum()), 1)
+    if flagged.sum() > vc.max_flagged_fraction * n_valid:
+        i = int(np.flatnonzero(flagged)[0])
+        col = src.columns["speed_mps"]
+        worst = float(np.nanmax(np.abs(v)) * 3.6)
+        raise BadFile(
+            f"{raw.path}: column '{col.column}' (columns.speed_mps, declared {col.unit}): "
+            f"{flagged.sum()} of {n_valid} samples are impossible (speed outside [0, {vc.speed_max_kmh:g}] km/h "
+            f"or |accel| > {vc.accel_max_mps2:g} m/s2; max {worst:.0f} km/h; first at row {int(rows[i])}): "
+            f"wrong unit or wrong column?", row=int(rows[i]), column=col.column,
+        )
+    v[flagged] = np.nan
+    counts["speed_missing"] = missing
+    counts["speed_out_of_range"] = int(out_of_range.sum())
+    counts["accel_spikes"] = int(spikes.sum())
+    if out_of_range.any() or spikes.any():
+        notes.append(f"removed {int(out_of_range.sum())} out-of-range speed(s) and {int(spikes.sum())} "
+                     f"acceleration spike(s) (|a| > {vc.accel_max_mps2:g} m/s2 in and out)")
+    # a lone step beyond the limit (no return) cannot be attributed to one sample: reported only
+    ok = np.flatnonzero(np.isfinite(v))
+    if len(ok) > 1:
+        a = np.abs(np.diff(v[ok]) / np.diff(t[ok]))
+        counts["accel_flags"] = int((a > vc.accel_max_mps2).sum())
+        if counts["accel_flags"]:
+            notes.append(f"{counts['accel_flags']} step(s) with |accel| > {vc.accel_max_mps2:g} m/s2 kept")
+    if "lat_deg" in chans and "lon_deg" in chans:
+        jumps = _gps_jumps(raw, t, chans["lat_deg"], chans["lon_deg"], period, vc.gps_jump_m)
+        counts["gps_jumps"] = int(jumps.sum())
+        if jumps.any():
+            chans["lat_deg"][jumps] = np.nan
+            chans["lon_deg"][jumps] = np.nan
+            notes.append(f"removed {int(jumps.sum())} GPS fix(es) more than {vc.gps_jump_m:g} m off the track")
+    if "soc" in chans:
+        bad = np.isfinite(chans["soc"]) & ((chans["soc"] < 0) | (chans["soc"] > 1))
+        if bad.any():
+            chans["soc"][bad] = np.nan
+            counts["soc_out_of_range"] = int(bad.sum())
+            notes.append(f"removed {int(bad.sum())} SoC value(s) outside [0, 100] %")
+    return CleanLog(t, v, chans, period, counts, notes)
+
+
+def haversine_m(lat1, lon1, lat2, lon2) -> np.ndarray:
+    p1, p2 = np.radians(lat1), np.radians(lat2)
+    dp, dl = p2 - p1, np.radians(lon2 - lon1)
+    h = np.sin(dp / 2) ** 2 + np.cos(p1) * np.cos(p2) * np.sin(dl / 2) ** 2
+    return 2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
+
+
+def accel_ratio(clean: CleanLog, window_s: float = 5.0) -> float | None:
+    """Least-squares ratio of the logged acceleration, integrated over 5 s windows, to the speed
+    change over the same windows (1 when both units are right). Integrating first keeps it true for
+    fast manoeuvres and any sample rate, where comparing derivatives would not."""
+    t, v, a = clean.time_s, clean.speed_mps, clean.channels["accel_mps2"]
+    ok = np.isfinite(v) & np.isfinite(a)
+    if ok.sum() < 10:
+        return None
+    t, v, a = t[ok], v[ok], a[ok]
+    pred = np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * np.diff(t))])
+    m = max(1, int(round(window_s / clean.period_s)))
+    i = np.arange(0, len(t) - m, m)
+    j = i + m
+    whole = (t[j] - t[i]) <= 1.5 * m * clean.period_s  # no drop-out inside the window
+    dv, dp = v[j][whole] - v[i][whole], pred[j][whole] - pred[i][whole]
+    den = float(np.sum(dv * dv))
+    if den <= 1e-6:
+        return None
+    return float(np.sum(dp * dv) / den)
+
+
+def consistency(path, src: SourceConfig, frames: list, logged: list[dict], clean: CleanLog | None = None) -> list[str]:
+    """Speed against every reference channel the file has, over all its trips (1 s frames).
+
+    A ratio far from 1 means a unit declared wrong (km/h given as m/s ...): the file is rejected,
+    naming both columns and the likely slip. Returns notes on what was checked.
+    """
+    vc = src.validate
+    hi, lo = 1.0 + vc.consistency_tol, 1.0 / (1.0 + vc.consistency_tol)
+    spd = src.columns["speed_mps"]
+    notes = []
+
+    def fail(key: str, what: str, ratio: float) -> None:
+        ref = src.columns[key]
+        raise BadFile(
+            f"{path}: column '{spd.column}' (columns.speed_mps, declared {spd.unit}) disagrees with "
+            f"'{ref.column}' (columns.{key}, declared {ref.unit}): {what}, ratio {ratio:.3f}{ratio_hint(ratio)}; "
+            f"one of the declared units is wrong", column=spd.column,
+        )
+
+    if any("distance_m" in lg for lg in logged):
+        own = ref = 0.0
+        for f, lg in zip(frames, logged, strict=True):
+            d = lg.get("distance_m")
+            if d is None or np.isnan(d[[0, -1]]).any():
+                continue
+            own += float(f["distance_m"].iloc[-1])
+            ref += float(d[-1] - d[0])
+        if ref >= vc.consistency_min_km * 1000 or own >= vc.consistency_min_km * 1000:
+            r = own / ref if ref > 0 else float("inf")
+            if not lo <= r <= hi:
+                fail("distance_m", f"speed integrates to {own / 1000:.3f} km, the distance channel "
+                                   f"advances {ref / 1000:.3f} km", r)
+            notes.append(f"speed vs logged distance: ratio {r:.3f}")
+    if clean is not None and "accel_mps2" in clean.channels:
+        r = accel_ratio(clean)
+        if r is not None:
+            if not lo <= r <= hi:
+                fail("accel_mps2", f"the logged acceleration integrates to {r:.3f} x the speed change", 1.0 / r)
+            notes.append(f"speed vs logged acceleration: ratio {r:.3f}")
+    if any("lat_deg" in lg and "lon_deg" in lg for lg in logged):
+        own = ref = 0.0
+        for f, lg in zip(frames, logged, strict=True):
+            if "lat_deg" not in lg or "lon_deg" not in lg:
+                continue
+            v = f["speed_mps"].to_numpy()
+            seg = haversine_m(lg["lat_deg"][:-1], lg["lon_deg"][:-1], lg["lat_deg"][1:], lg["lon_deg"][1:])
+            vbar = 0.5 * (v[1:] + v[:-1])
+            dt = np.diff(f["time_s"].to_numpy())
+            m = np.isfinite(seg) & (vbar > 2.0)  # moving: GPS jitter at rest is not distance
+            own += float(np.sum(vbar[m] * dt[m]))
+            ref += float(np.sum(seg[m]))
+        if ref >= vc.consistency_min_km * 1000 or own >= vc.consistency_min_km * 1000:
+            r = own / ref if ref > 0 else float("inf")
+            if not lo <= r <= hi:
+                fail("lat_deg", f"speed integrates to {own / 1000:.3f} km while moving, the GPS track is "
+                                f"{ref / 1000:.3f} km", r)
+            notes.append(f"speed vs GPS track: ratio {r:.3f}")
+    return notes
