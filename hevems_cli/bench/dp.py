@@ -1,0 +1,180 @@
+"""`hev bench dp`: the DP kernel on UDDS at the default grid, numba against the numpy reference.
+
+1. UDDS (1369 steps x 701 SoC points x 115 engine powers), hard charge-sustaining band:
+   `kernel_s` = backward recursion + forward pass (the forward pass is the same numba code for
+   both, the reference being a reference for the recursion), JIT excluded (a one-step warm-up
+   compiles or loads the cache first). numba: best of `repeats`; numpy: one run (--quick: the
+   first 400 steps, scaled counts shown). The ratio is numpy / numba in the same run.
+2. Scaling: N (steps, a prefix of UDDS), S (SoC points) and A (actions) varied one at a time
+   around the default; seconds, nominal evaluations N*S*A per second, nanoseconds per nominal
+   evaluation, and a least-squares fit kernel_s = a N + b N S A (a fixed cost per step, thread
+   wake-up and the boundary knots, plus a cost per evaluation) with its largest residual.
+3. (not with --quick) the whole `hev dp cycle=udds` command in a fresh process, imports, Hydra,
+   MLflow (a temporary store) and plots included, cache off.
+
+Targets (issue 4), after JIT warm-up on the 2-core machine: kernel <= 0.15 s and >= 8x numpy;
+the whole command under 10 s.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+from hevems_cli.configs.dp import DPGridConfig
+from hevems_cli.cycles import Cycle
+from hevems_cli.dp.problem import make_terminal
+from hevems_cli.dp.solver import Solver
+from hevems_cli.model.api import prepare_steps
+from hevems_cli.model.build import build_powertrain
+
+DEFAULT = DPGridConfig(progress=False, cache=False)
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return (f"{cpu}, {os.cpu_count()} CPUs, numba {numba.__version__} ({numba.get_num_threads()} threads, "
+            f"{numba.threading_layer()} layer), numpy {np.__version__}, Python {platform.python_version()}")
+
+
+def _head(steps, n):
+    if n >= steps.n:
+        return steps
+    sl = slice(0, n)
+    cut = {f: getattr(steps, f)[sl] for f in ("time_s", "dt_s", "v0_mps", "v1_mps", "vbar_mps", "accel_mps2",
+                                               "force_n", "p_demand_w", "p_demand_requested_w")}
+    return replace(steps, **cut, distance_m=float(np.sum(cut["vbar_mps"] * cut["dt_s"])))
+
+
+def _kernel_time(solver: Solver, repeats: int) -> tuple[float, float, dict]:
+    """(best, median) seconds of backward + forward, and the last solution's figures."""
+    term = make_terminal(solver.dp_cfg, solver.problem)
+    solver.warm_up()
+    times, res = [], None
+    for _ in range(repeats):
+        res = solver.solve(term)
+        times.append(res.kernel_s)
+    return min(times), statistics.median(times), {"fuel_g": res.figures["fuel_g"], "cost_total": res.cost_total,
+                                                  "backward_s": res.backward_s, "forward_s": res.forward_s}
+
+
+def _whole_command() -> float:
+    hev = Path(sys.executable).with_name("hev")
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp}/mlflow.db")
+        t0 = time.perf_counter()
+        r = subprocess.run([str(hev), "dp", "cycle=udds", f"hydra.run.dir={tmp}/out", "dp.cache=false",
+                            "dp.progress=false"], cwd=tmp, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"hev dp cycle=udds failed: {r.stderr.strip()[-500:]}")
+    return wall
+
+
+def main(json_path: str | None = None, quick: bool = False) -> dict:
+    repeats = 3 if quick else 7
+    pt = build_powertrain(VehicleConfig())
+    udds = prepare_steps(pt, Cycle.standard("udds"))
+    problem = ProblemConfig()
+    load0 = os.getloadavg()
+    command = "hev bench dp" + (" --quick" if quick else "") + (f" --json {json_path}" if json_path else "")
+    print(f"machine: {_machine()}")
+    print(f"command: {command}   load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+
+    # ---------------------------------------------------------------- numba vs numpy, default grid
+    nb = Solver(pt, udds, problem, DEFAULT)
+    best_nb, med_nb, fig_nb = _kernel_time(nb, repeats)
+    ref_steps = _head(udds, 400) if quick else udds
+    npy = Solver(pt, ref_steps, problem, replace(DEFAULT, kernel="numpy"))
+    best_np, _, fig_np = _kernel_time(npy, 1)
+    if quick:  # the numpy run covered a prefix: compare per step
+        nb_prefix = Solver(pt, ref_steps, problem, DEFAULT)
+        best_nb_prefix, _, _ = _kernel_time(nb_prefix, repeats)
+        speedup = best_np / best_nb_prefix
+    else:
+        speedup = best_np / best_nb
+    n, s, a = nb.tables.n, nb.grid.s, nb.grid.a
+    print(f"\nUDDS, default grid: {n} steps x {s} SoC x {a} actions = {n * s * a:,} evaluations "
+          f"({nb.tables.evaluations * s:,} statically feasible), hard band |SoC_N - 0.6| <= 0.005")
+    print(f"{'kernel':<8} {'steps':>6} {'kernel_s':>9} {'median_s':>9} {'backward_s':>11} {'forward_s':>10} "
+          f"{'fuel_g':>8} {'x numpy':>8}")
+    print(f"{'numba':<8} {n:>6} {best_nb:>9.4f} {med_nb:>9.4f} {fig_nb['backward_s']:>11.4f} "
+          f"{fig_nb['forward_s']:>10.4f} {fig_nb['fuel_g']:>8.2f} {speedup:>8.1f}")
+    print(f"{'numpy':<8} {ref_steps.n:>6} {best_np:>9.4f} {best_np:>9.4f} {fig_np['backward_s']:>11.4f} "
+          f"{fig_np['forward_s']:>10.4f} {fig_np['fuel_g']:>8.2f} {1.0:>8.1f}")
+
+    # ---------------------------------------------------------------- scaling
+    variants = [("N", 342, 0.001, 500.0), ("N", 684, 0.001, 500.0), ("N", 1369, 0.001, 500.0),
+                ("S", 1369, 0.004, 500.0), ("S", 1369, 0.002, 500.0), ("S", 1369, 0.0005, 500.0),
+                ("A", 1369, 0.001, 2000.0), ("A", 1369, 0.001, 1000.0), ("A", 1369, 0.001, 250.0)]
+    if quick:
+        variants = [v for v in variants if v[2] >= 0.001 and v[3] >= 500.0]
+    rows = []
+    print(f"\nscaling (numba, best of {repeats}; one factor varied from the default)")
+    print(f"{'vary':<5} {'N':>5} {'S':>5} {'A':>4} {'N*S*A':>12} {'kernel_s':>9} {'eval/s':>12} {'ns/eval':>8} "
+          f"{'feasible':>9}")
+    for vary, steps_n, soc_step, pe_step in variants:
+        cfg = replace(DEFAULT, soc_step=soc_step, pe_step_w=pe_step)
+        sol = Solver(pt, _head(udds, steps_n), problem, cfg)
+        best, _, _ = _kernel_time(sol, repeats)
+        evals = sol.tables.n * sol.grid.s * sol.grid.a
+        feasible = sol.tables.evaluations * sol.grid.s / evals
+        rows.append({"vary": vary, "steps": sol.tables.n, "soc_points": sol.grid.s, "action_points": sol.grid.a,
+                     "evaluations": evals, "kernel_s": best, "evaluations_per_s": evals / best,
+                     "ns_per_evaluation": best / evals * 1e9, "feasible_fraction": feasible})
+        r = rows[-1]
+        print(f"{vary:<5} {r['steps']:>5} {r['soc_points']:>5} {r['action_points']:>4} {evals:>12,} {best:>9.4f} "
+              f"{r['evaluations_per_s']:>12.3e} {r['ns_per_evaluation']:>8.3f} {feasible:>9.2f}")
+    ns = [r["ns_per_evaluation"] for r in rows]
+    print(f"ns per nominal evaluation: {min(ns):.3f}-{max(ns):.3f} (max/min {max(ns) / min(ns):.2f})")
+    # kernel_s = a * N + b * N*S*A: a fixed cost per step (thread wake-up, knots) plus the sweep
+    x = np.array([[r["steps"], r["evaluations"]] for r in rows], dtype=float)
+    y = np.array([r["kernel_s"] for r in rows])
+    (a_step, b_eval), *_ = np.linalg.lstsq(x, y, rcond=None)
+    resid = float(np.max(np.abs(x @ np.array([a_step, b_eval]) - y) / y))
+    print(f"fit kernel_s = {a_step * 1e6:.1f} us * N + {b_eval * 1e9:.3f} ns * N*S*A "
+          f"(largest relative residual {resid:.0%})")
+
+    whole = None if quick else _whole_command()
+    load1 = os.getloadavg()
+    print("")
+    if whole is not None:
+        print(f"hev dp cycle=udds (fresh process, all included): {whole:.2f} s")
+    print(f"targets: kernel <= 0.15 s: {best_nb <= 0.15} ({best_nb:.3f} s); >= 8x numpy: {speedup >= 8.0} "
+          f"({speedup:.1f}x)" + ("" if whole is None else f"; whole command < 10 s: {whole < 10.0} ({whole:.1f} s)"))
+    print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+
+    figures = {
+        "machine": _machine(), "command": command, "quick": quick, "load_average_before": load0,
+        "load_average_after": load1, "steps": n, "soc_points": s, "action_points": a, "evaluations": n * s * a,
+        "kernel_s_numba": best_nb, "kernel_s_numba_median": med_nb, "kernel_s_numpy": best_np,
+        "numpy_steps": ref_steps.n, "speedup": speedup, "fuel_g_numba": fig_nb["fuel_g"],
+        "fuel_g_numpy": fig_np["fuel_g"], "scaling": rows, "hev_dp_udds_wall_s": whole,
+        "fit_s_per_step": float(a_step), "fit_s_per_evaluation": float(b_eval), "fit_max_rel_residual": resid,
+    }
+    if json_path:
+        from hevems_cli.io import write_json_atomic
+
+        write_json_atomic(Path(json_path), figures)
+        print(f"wrote {json_path}")
+    return figures
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main(*sys.argv[1:2])
