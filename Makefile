@@ -30,6 +30,7 @@ bench: $(STAMP)
 	$(BIN)/hev bench dp
 	$(BIN)/hev bench ingest
 	$(BIN)/hev bench train --quick
+	$(BIN)/hev bench eval
 
 clean:
 	rm -rf outputs multirun mlartifacts mlflow.db .pytest_cache

@@ -1,10 +1,37 @@
-"""`hev eval` config schema (placeholder: filled in by the eval issue)."""
+"""`hev eval CYCLE`: trained policies, DP and the rule baseline on one cycle (SPEC §5)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
+from hevems_cli.configs.dp import DPGridConfig
+from hevems_cli.configs.simulate import RuleControllerConfig
+
+
+@dataclass
+class EvalOptions:
+    """What to evaluate and how to score it (docs/eval.md)."""
+
+    # MLflow run ids of train runs, or paths of policy folders / checkpoints (a train run's output
+    # dir, its policy/ folder, or a file in it). Empty: the latest FINISHED train run of each agent
+    # in the store's train experiment.
+    runs: list[str] = field(default_factory=list)
+    # with runs empty: only these agents (empty = every agent found in the store)
+    agents: list[str] = field(default_factory=list)
+    # DP on the evaluation cycle (the yardstick; `hev dp`'s grid, terminal condition and cache) and
+    # its fuel-final-SoC curve (the exact SoC correction)
+    dp: DPGridConfig = field(default_factory=DPGridConfig)
+    # final-SoC points of DP's fuel-final-SoC curve: at most this far apart, at least curve_min_points
+    curve_soc_spacing: float = 0.01
+    curve_min_points: int = 5
+    curve_max_points: int = 25  # wider spans get a coarser spacing
+    curve_margin: float = 0.01  # the curve spans every method's final SoC and SoC_0, plus this
+    # constant-equivalence correction: engine-to-battery conversion efficiency
+    correction_eta: float = 0.30
+    # the rule-based baseline, as in `hev simulate controller=rule`
+    rule: RuleControllerConfig = field(default_factory=RuleControllerConfig)
+    plots: bool = True
 
 
 @dataclass
@@ -13,6 +40,7 @@ class EvalConfig:
     cycle: CycleConfig = field(default_factory=CycleConfig)
     problem: ProblemConfig = field(default_factory=ProblemConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    eval: EvalOptions = field(default_factory=EvalOptions)
 
 
 SCHEMA = EvalConfig

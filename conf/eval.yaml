@@ -1,0 +1,13 @@
+# hev eval CYCLE [eval.runs=[RUN_ID_OR_PATH,...]] [hydra.run.dir=DIR]
+# Trained policies (default: the latest finished train run of each agent), DP and the rule-based
+# baseline on one cycle; metrics, figures and report.md (docs/eval.md).
+defaults:
+  - schema/eval@_global_
+  - hydra: default
+  - vehicle: prius
+  - cycle: cycle2
+  - _self_
+
+hydra:
+  job:
+    name: eval

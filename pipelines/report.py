@@ -1,0 +1,119 @@
+"""`hev report [eval_dir=DIR | run_id=ID] [out=DIR]`: rebuild report.md of an eval run.
+
+- `eval_dir=DIR`: from DIR/summary.json and the figures beside it; report.md is rewritten in DIR.
+- `run_id=ID`: an eval run in the tracking store. Without `out`, the run's output folder when it is
+  still on this machine; otherwise (or with `out=DIR`) its stored artifacts (summary.json and the
+  `report/` folder) are downloaded into `out` (default `reports/ID`) and the report built there.
+- neither: the latest FINISHED eval run in the store.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from hevems_cli.errors import HevError
+from hevems_cli.evaluation.report import text_table, write_report
+
+KEYS = ("eval_dir", "run_id", "out")
+
+
+def parse(args: list[str]) -> dict[str, str]:
+    opts: dict[str, str] = {}
+    for a in args:
+        key, eq, val = a.partition("=")
+        if not eq or key not in KEYS or not val:
+            raise HevError(f"unknown argument '{a}' (use {', '.join(k + '=...' for k in KEYS)})")
+        opts[key] = val
+    if "eval_dir" in opts and "run_id" in opts:
+        raise HevError("give eval_dir=... or run_id=..., not both")
+    return opts
+
+
+def _load_summary(folder: Path) -> dict:
+    f = folder / "summary.json"
+    try:
+        s = json.loads(f.read_text())
+    except FileNotFoundError as exc:
+        raise HevError(f"{folder}: no summary.json (is it an eval output folder?)") from exc
+    except ValueError as exc:
+        raise HevError(f"{f}: not valid JSON ({exc})") from exc
+    if not isinstance(s, dict) or "methods" not in s or "dp" not in s.get("methods", {}):
+        raise HevError(f"{f}: not an eval summary (no 'methods' with 'dp')")
+    return s
+
+
+def _from_store(run_id: str | None, out: str | None) -> Path:
+    from mlflow.tracking import MlflowClient
+
+    from hevems_cli.tracking import tracking_uri
+
+    uri = tracking_uri()
+    client = MlflowClient(tracking_uri=uri)
+    if run_id is None:
+        exp = client.get_experiment_by_name("hev-eval")
+        runs = [] if exp is None else client.search_runs(
+            [exp.experiment_id], filter_string="attributes.status = 'FINISHED'",
+            order_by=["attributes.start_time DESC"], max_results=1)
+        if not runs:
+            raise HevError(f"no finished eval run in the tracking store {uri}")
+        run = runs[0]
+    else:
+        try:
+            run = client.get_run(run_id)
+        except Exception as exc:  # MlflowException for an unknown id
+            raise HevError(f"run_id: no run '{run_id}' in the tracking store {uri}") from exc
+    if run.data.tags.get("hev.stage") != "eval":
+        raise HevError(f"run_id: run '{run.info.run_id}' is not an eval run")
+    local = Path(run.data.tags.get("hev.output_dir", ""))
+    if out is None and local.is_dir() and (local / "summary.json").exists():
+        return local
+    dest = Path(out) if out else Path("reports") / run.info.run_id
+    dest.mkdir(parents=True, exist_ok=True)
+    import mlflow.artifacts
+
+    try:
+        mlflow.artifacts.download_artifacts(run_id=run.info.run_id, artifact_path="summary.json",
+                                            dst_path=str(dest), tracking_uri=uri)
+        rep = Path(mlflow.artifacts.download_artifacts(run_id=run.info.run_id, artifact_path="report",
+                                                       dst_path=str(dest / ".download"), tracking_uri=uri))
+    except Exception as exc:  # missing artifacts of a failed/foreign run
+        raise HevError(f"run '{run.info.run_id}': stored artifacts incomplete ({exc})") from exc
+    for f in rep.iterdir():
+        if f.suffix == ".png":
+            shutil.copyfile(f, dest / f.name)
+    shutil.rmtree(dest / ".download", ignore_errors=True)
+    return dest
+
+
+def build(opts: dict[str, str]) -> Path:
+    if "eval_dir" in opts:
+        folder = Path(opts["eval_dir"])
+        if not folder.is_dir():
+            raise HevError(f"eval_dir: no such folder '{folder}'")
+        summary = _load_summary(folder)
+        if "out" in opts:
+            dest = Path(opts["out"])
+            dest.mkdir(parents=True, exist_ok=True)
+            for f in summary.get("figures", []):
+                if (folder / f).exists():
+                    shutil.copyfile(folder / f, dest / f)
+            shutil.copyfile(folder / "summary.json", dest / "summary.json")
+            folder = dest
+    else:
+        folder = _from_store(opts.get("run_id"), opts.get("out"))
+        summary = _load_summary(folder)
+    path = write_report(summary, folder)
+    print(text_table(summary))
+    print(f"hev report: wrote {path}")
+    return path
+
+
+def cli(args: list[str]) -> None:
+    try:
+        build(parse(list(args)))
+    except HevError as exc:
+        print(f"hev report: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from exc

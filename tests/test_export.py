@@ -1,0 +1,108 @@
+"""`hev export`: the exported networks (raw SI features in, engine power W out) agree with the eager
+policy that evaluation runs (`Policy.engine_power_w`, which builds its observation with the
+training environment's kernel)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from hevems_cli import export as E
+from hevems_cli.agents.ddpg import Actor
+from hevems_cli.agents.dql import QNetwork
+from hevems_cli.agents.policy import Policy
+from hevems_cli.configs.common import VehicleConfig
+from hevems_cli.configs.train import EnvConfig
+from hevems_cli.cycles import Cycle
+from hevems_cli.env.core import obs_spec
+from hevems_cli.model.api import prepare_steps
+from hevems_cli.model.build import build_powertrain
+
+FEATURES = ["speed", "accel", "soc", "p_demand", "time_frac", "speed_next"]
+
+
+def make_policy(kind: str, seed: int = 0) -> Policy:
+    torch.manual_seed(seed)
+    env = EnvConfig(features=FEATURES)
+    spec = obs_spec(env, 0.6)
+    meta = {"agent": "ddpg" if kind == "actor" else "dql", "kind": kind, "hidden": [32, 32], "obs_dim": spec.dim,
+            "observation": spec.to_dict()}
+    if kind == "actor":
+        # an off band below 0 and a gap up to 5 kW (the train stage's ActionMap)
+        meta.update({"action_low_w": -6000.0, "action_high_w": 57000.0, "p_on_min_w": 5000.0})
+        net = Actor(spec.dim, [32, 32], -6000.0, 57000.0, 5000.0)
+    else:
+        levels = np.linspace(0.0, 57000.0, 12)
+        meta["levels_w"] = [float(x) for x in levels]
+        net = QNetwork(spec.dim, [32, 32], levels)
+    return Policy(net, meta, "test")
+
+
+@pytest.fixture(scope="module")
+def steps():
+    pt = build_powertrain(VehicleConfig())
+    c = Cycle.standard("nycc")
+    return prepare_steps(pt, Cycle("nycc200", c.time_s[:200], c.speed_mps[:200]))
+
+
+@pytest.mark.parametrize("kind", ["actor", "q"])
+def test_exported_formats_agree_with_the_eager_policy(kind, steps, tmp_path):
+    policy = make_policy(kind)
+    manifest = E.export_policy(policy, tmp_path, source="test")
+    assert manifest["input"]["features"] == FEATURES and manifest["output"]["unit"] == "W"
+    assert json.loads((tmp_path / "export.json").read_text())["files"].keys() == manifest["files"].keys()
+    expected = {"torchscript", "torch_export"} | ({"onnx"} if E.onnx_available() else set())
+    assert set(manifest["files"]) == expected
+
+    ts = E.load_torchscript(tmp_path / "policy.torchscript.pt")
+    prog = E.load_export_program(tmp_path / "policy.pt2")
+    ks = list(range(0, steps.n, 7))
+    socs = [0.45, 0.58, 0.6, 0.66]
+    x = np.array([E.raw_features(FEATURES, steps, k, s) for k in ks for s in socs], dtype=np.float32)
+    eager = np.array([policy.engine_power_w(steps, k, s) for k in ks for s in socs])
+    for mod in (ts, prog):
+        y = E.eager_w(mod, x)
+        if kind == "actor":
+            assert np.max(np.abs(y - eager)) <= E.AGREE_ATOL_W
+        else:  # greedy levels: identical except at float-level ties
+            assert np.mean(np.abs(y - eager) <= E.AGREE_ATOL_W) >= 0.99
+    if E.onnx_available():
+        y = E.onnx_reference_run(tmp_path / "policy.onnx", x)
+        assert np.max(np.abs(y - E.eager_w(ts, x))) <= E.AGREE_ATOL_W
+    # the network is not constant: the comparison above means something
+    assert np.ptp(eager) > 1000.0
+
+
+def test_raw_features_are_the_environment_observation_before_normalisation(steps):
+    policy = make_policy("actor")
+    for k, soc in ((0, 0.6), (57, 0.52), (steps.n - 1, 0.7)):
+        obs = policy.observation(steps, k, soc)
+        raw = E.raw_features(FEATURES, steps, k, soc)
+        assert np.allclose((raw - policy.spec.centre) / policy.spec.scale, obs)
+
+
+def test_export_cli_reads_a_policy_folder_and_rejects_a_bad_one(steps, tmp_path, capsys):
+    from hevems_cli.agents.policy import save_policy
+    from hevems_cli.env.core import ObsSpec
+
+    policy = make_policy("actor")
+
+    class Agent:  # what save_policy needs from an agent: its network and action mapping
+        def policy_network(self):
+            return policy.net
+
+        def policy_meta(self):
+            return {"kind": "actor", "action_low_w": -6000.0, "action_high_w": 57000.0, "p_on_min_w": 5000.0}
+
+    spec = ObsSpec.from_dict(policy.meta["observation"])
+    save_policy(tmp_path / "run" / "policy", Agent(), "ddpg", [32, 32], spec, {})
+    E.main(str(tmp_path / "run"), str(tmp_path / "out"))
+    out = capsys.readouterr().out
+    assert "torchscript" in out and (tmp_path / "out" / "policy.torchscript.pt").stat().st_size > 0
+    with pytest.raises(SystemExit) as exc:
+        E.main(str(tmp_path / "nothing-here"), str(tmp_path / "out2"))
+    assert exc.value.code == 2
+    assert "hev export: error:" in capsys.readouterr().err

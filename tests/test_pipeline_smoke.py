@@ -1,0 +1,89 @@
+"""CI smoke test: the demo's pipeline (ingest -> dp -> train x3 -> eval, each a `hev` subprocess) on
+short cycles with a tiny budget, then `hev export` and `hev report`; checks that every artefact
+exists, parses and hangs together. Not a quality check: two training episodes learn nothing."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from hevems_cli.paths import CONF_DIR, DATA_DIR
+from pipelines.demo import AGENTS, DemoPlan, run_demo
+
+COARSE = ["soc_step=0.002", "pe_step_w=1000"]
+
+
+def _tiny_train() -> list[str]:
+    if (CONF_DIR / "experiment" / "smoke.yaml").exists():
+        return ["experiment=smoke"]
+    return ["train.episodes=2"]
+
+
+@pytest.mark.slow
+def test_whole_pipeline_on_short_cycles(workdir):
+    from mlflow.tracking import MlflowClient
+
+    logs = DATA_DIR / "realworld" / "cmap" / "4113492_1"  # one vehicle, one day (cycle1's)
+    if not logs.is_dir():
+        pytest.skip("CMAP logs not shipped")
+    env = {**os.environ, "HEV_NO_PROGRESS": "1"}
+    plan = DemoPlan(
+        train_cycle="nycc", eval_cycle="japan_10_15",
+        ingest=["source=cmap", f"input={logs}", f"output={workdir / 'catalog'}"],
+        dp=[f"dp.{o}" for o in COARSE],
+        train=[*_tiny_train(), *[f"dp.{o}" for o in COARSE]],
+        eval=[*[f"eval.dp.{o}" for o in COARSE], "eval.curve_min_points=5"],
+        out_root=workdir / "demo", env=env,
+    )
+    lines: list[str] = []
+    res = run_demo(plan, log=lines.append)
+    out = "\n".join(lines)
+    print(out)
+    assert "$ hev ingest" in out and "$ hev eval japan_10_15" in out and "report:" in out
+
+    # ingest wrote a catalog that parses
+    cat = pd.read_parquet(workdir / "catalog" / "catalog.parquet")
+    assert len(cat) >= 1 and "trip_id" in cat.columns
+    # eval summary: every method, every figure, the trajectories
+    s = res["summary"]
+    assert s["cycle"] == "japan_10_15" and {"dp", "rule", *AGENTS} <= set(s["methods"])
+    for name, m in s["methods"].items():
+        assert m["fuel_g"] >= 0 and 0.2 <= m["soc_final"] <= 0.9  # an untrained agent may never start
+        assert m["fuel_corrected_g"] > 0 and m["pct_of_dp"] > 0
+        df = pd.read_parquet(res["eval_dir"] / "trajectories" / f"{name}.parquet")
+        assert len(df) == s["steps"] and df["fuel_g"].sum() == pytest.approx(m["fuel_g"])
+    for agent in AGENTS:
+        m = s["methods"][agent]
+        assert m["episodes"] >= 1 and m["train_wall_s"] > 0 and m["decision_us"] > 0
+        assert m["train_run_id"] == res["train_runs"][agent]
+    for f in s["figures"]:
+        p = res["eval_dir"] / f
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
+    assert {"soc.png", "rewards.png", "operating_points.png"} <= set(s["figures"])
+    report = res["report"].read_text()
+    assert "| ddpg_expert |" in report and "(soc.png)" in report
+    # the eval run is linked to the three train runs
+    client = MlflowClient()
+    run = client.get_run(s["mlflow_run_id"])
+    for agent in AGENTS:
+        assert run.data.tags[f"upstream.train.{agent}"] == res["train_runs"][agent]
+
+    # real-time export of a trained actor, by run id, as a user types it
+    hev = [str(shutil.which("hev") or sys.executable), *([] if shutil.which("hev") else ["-m", "hevems_cli.cli"])]
+    rid = res["train_runs"]["ddpg_expert"]
+    ex = subprocess.run([*hev, "export", rid, "--out", str(workdir / "exp")], capture_output=True, text=True,
+                        cwd=workdir, env=env, timeout=300)
+    assert ex.returncode == 0, ex.stderr
+    manifest = json.loads((workdir / "exp" / "export.json").read_text())
+    assert manifest["output"]["unit"] == "W" and "torchscript" in manifest["files"]
+    # `hev report run_id=...` rebuilds the same report from the store
+    rep = subprocess.run([*hev, "report", f"run_id={s['mlflow_run_id']}", f"out={workdir / 'rep'}"],
+                         capture_output=True, text=True, cwd=workdir, env=env, timeout=300)
+    assert rep.returncode == 0, rep.stderr
+    assert (workdir / "rep" / "report.md").read_text() == report
