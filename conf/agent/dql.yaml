@@ -1,0 +1,7 @@
+# Deep Q-learning over n_actions engine-power levels on [0, P_max], epsilon-greedy, target network.
+name: dql
+n_actions: 24
+eps_start: 1.0
+eps_end: 0.02
+eps_decay_fraction: 0.5
+double_q: true

@@ -1,0 +1,21 @@
+# @package _global_
+# The seed's settings (Chen et al., Sec. 3.3 and Eq. 10-12): learning rate 0.001, discount 0.95,
+# 1000 episodes, replay memory 2000, batch 64, epsilon 1 * 0.001^t; state (v, a, SoC); engine
+# power in [0, 57] kW; the reward -(fuel + delta * dSoC^2) unshaped. Only what differs from our
+# defaults (docs/train.md, "Defaults and the paper"). The seed does not give an update ratio or
+# network sizes: ours are used. hev train experiment=paper agent=ddpg_expert cycle=cycle1
+agent:
+  gamma: 0.95
+  memory_size: 2000
+  batch_size: 64
+  lr_actor: 0.001
+  lr_critic: 0.001
+  action_low_w: 0.0
+  p_on_min_w: 0.0
+env:
+  features: [speed, accel, soc]
+  shaping: none
+train:
+  episodes: 1000
+  eval_every: 10
+  checkpoint_every: 100

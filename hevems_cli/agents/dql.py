@@ -1,0 +1,129 @@
+"""Deep Q-learning (Mnih et al. 2015) over a discretised engine power.
+
+The Q-network maps the normalised observation to one value per engine-power level (level 0 is
+engine off, the others evenly spaced on [p_on_min_w, P_max]). Epsilon-greedy
+exploration with epsilon falling linearly from eps_start to eps_end over the first
+eps_decay_fraction of training; a target network (soft updates with tau, or a hard copy every
+target_update_every updates); double-Q targets by default (van Hasselt et al. 2016).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from hevems_cli.agents.ddpg import mlp
+from hevems_cli.agents.replay import ReplayBuffer
+
+
+class QNetwork(nn.Module):
+    def __init__(self, obs_dim: int, hidden: list[int], levels_w: np.ndarray):
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, len(levels_w))
+        self.register_buffer("levels_w", torch.as_tensor(levels_w, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+    def engine_power_w(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.levels_w[self(obs).argmax(dim=-1)]
+
+
+class DQL:
+    def __init__(self, cfg, obs_dim: int, pe_max_w: float, num_envs: int, guided: bool = False):
+        if cfg.n_actions < 2:
+            raise ValueError(f"agent.n_actions must be >= 2, got {cfg.n_actions}")
+        self.cfg = cfg
+        if cfg.p_on_min_w > 0.0:
+            self.levels_w = np.concatenate([[0.0], np.linspace(cfg.p_on_min_w, pe_max_w, cfg.n_actions - 1)])
+        else:
+            self.levels_w = np.linspace(0.0, pe_max_w, cfg.n_actions)
+        self.q = QNetwork(obs_dim, list(cfg.hidden), self.levels_w)
+        self.q_target = copy.deepcopy(self.q)
+        self.opt = torch.optim.Adam(self.q.parameters(), lr=cfg.lr_critic, fused=True)
+        self.n_updates = 0
+
+    def stored_unit(self, request_w: np.ndarray, applied_w: np.ndarray) -> np.ndarray:
+        """The requested level's index. A projected power between levels has no index of its own:
+        the level asked for is the discrete action, its projection the env's (deterministic)
+        response; storing the nearest level instead would leave the Q-values of levels that are
+        often infeasible (the highest ones) untrained, and the greedy policy then asks for them."""
+        return np.abs(np.asarray(request_w)[:, None] - self.levels_w[None, :]).argmin(axis=1).astype(float)
+
+    def also_requested(self, request_w: np.ndarray, applied_w: np.ndarray) -> np.ndarray:
+        return np.zeros(len(request_w), bool)
+
+    def epsilon(self, progress: np.ndarray) -> np.ndarray:
+        c = self.cfg
+        frac = np.clip(progress / max(c.eps_decay_fraction, 1e-9), 0.0, 1.0)
+        return c.eps_start + (c.eps_end - c.eps_start) * frac
+
+    def act(self, obs: np.ndarray, expert_w: np.ndarray, progress: np.ndarray, rng: np.random.Generator,
+            explore: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        with torch.no_grad():
+            greedy = self.q(torch.as_tensor(obs, dtype=torch.float32)).argmax(dim=-1).numpy()
+        b = len(greedy)
+        if explore:
+            coin = rng.random(b)
+            random_level = rng.integers(0, len(self.levels_w), b)
+            greedy = np.where(coin < self.epsilon(progress), random_level, greedy)
+        return self.levels_w[greedy], np.zeros(b, bool)
+
+    def reset_noise(self) -> None:
+        pass
+
+    def update(self, buf: ReplayBuffer, rng: np.random.Generator, beta: float, progress: float) -> dict:
+        c = self.cfg
+        rows, batch, weights = buf.sample(c.batch_size, rng, beta)
+        obs = torch.as_tensor(batch["obs"])
+        a = torch.as_tensor(batch["action"]).long()
+        reward = torch.as_tensor(batch["reward"])
+        next_obs = torch.as_tensor(batch["next_obs"])
+        done = torch.as_tensor(batch["done"])
+        w = torch.as_tensor(weights)
+
+        with torch.no_grad():
+            if c.double_q:  # the online net picks, the target net values
+                best = self.q(next_obs).argmax(dim=-1, keepdim=True)
+                next_q = self.q_target(next_obs).gather(1, best).squeeze(1)
+            else:
+                next_q = self.q_target(next_obs).max(dim=-1).values
+            target = reward + c.gamma * (1.0 - done) * next_q
+        td = target - self.q(obs).gather(1, a.unsqueeze(1)).squeeze(1)
+        loss = (w * td.pow(2)).mean()
+        self.opt.zero_grad()
+        loss.backward()
+        if c.grad_clip > 0:
+            nn.utils.clip_grad_norm_(self.q.parameters(), c.grad_clip)
+        self.opt.step()
+
+        self.n_updates += 1
+        with torch.no_grad():  # target network: soft update, or a hard copy every N updates
+            if c.target_update_every > 0:
+                if self.n_updates % c.target_update_every == 0:
+                    self.q_target.load_state_dict(self.q.state_dict())
+            else:
+                for p, tp in zip(self.q.parameters(), self.q_target.parameters(), strict=True):
+                    tp.lerp_(p, c.tau)
+
+        buf.update_priorities(rows, td.detach().numpy())
+        return {"critic_loss": loss.item()}
+
+    def state_dict(self) -> dict:
+        return {"q": self.q.state_dict(), "q_target": self.q_target.state_dict(), "opt": self.opt.state_dict(),
+                "n_updates": self.n_updates}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.q.load_state_dict(d["q"])
+        self.q_target.load_state_dict(d["q_target"])
+        self.opt.load_state_dict(d["opt"])
+        self.n_updates = int(d["n_updates"])
+
+    def policy_network(self) -> nn.Module:
+        return self.q
+
+    def policy_meta(self) -> dict:
+        return {"kind": "q", "levels_w": [float(x) for x in self.levels_w]}

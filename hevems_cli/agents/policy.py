@@ -1,0 +1,133 @@
+"""A trained policy on disk (`policy/actor.pt` + `policy/policy.json`) and its loader.
+
+`policy.json` holds everything needed to rebuild the network and its observation: the agent,
+the network sizes, the observation features with their normalisation, the action mapping
+(DDPG: `ActionMap` bounds action_low_w, p_on_min_w, action_high_w; DQL: the engine-power levels) and the
+training config. `Policy.engine_power_w(steps, k, soc)` builds the observation with the
+environment's own kernel (`hevems_cli.env.observe_batch`), so a policy run by
+`model.api.rollout` makes exactly the decisions it made in the training environment.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hevems_cli.env.core import ObsSpec, TrainingSet, observe_batch
+from hevems_cli.errors import HevError
+from hevems_cli.io import _atomic, write_json_atomic
+
+POLICY_FORMAT = 1
+
+
+def save_policy(policy_dir: Path, agent, agent_name: str, hidden: list[int], spec: ObsSpec, config: dict) -> Path:
+    policy_dir = Path(policy_dir)
+    net = agent.policy_network()
+    _atomic(policy_dir / "actor.pt", lambda p: torch.save(net.state_dict(), p))
+    meta = {"format": POLICY_FORMAT, "agent": agent_name, "hidden": list(hidden), "obs_dim": spec.dim,
+            "observation": spec.to_dict(), **agent.policy_meta(), "config": config}
+    write_json_atomic(policy_dir / "policy.json", meta)
+    return policy_dir
+
+
+class Policy:
+    """The deployed network (actor, or DQL's Q-network taken greedily) with its observation."""
+
+    def __init__(self, net: torch.nn.Module, meta: dict, source: str = ""):
+        self.net = net.eval()
+        self.meta = meta
+        self.source = source
+        self.agent = meta["agent"]
+        self.kind = meta["kind"]
+        self.spec = ObsSpec.from_dict(meta["observation"])
+        self._codes = self.spec.codes
+        self._cache: tuple[int, TrainingSet] | None = None
+        self._obs = np.zeros((1, self.spec.dim))
+        if self.kind == "actor":
+            from hevems_cli.agents.ddpg import ActionMap
+
+            self._amap = ActionMap(meta["action_low_w"], meta["action_high_w"], meta.get("p_on_min_w", 0.0))
+
+    @classmethod
+    def from_agent(cls, agent, agent_name: str, hidden: list[int], spec: ObsSpec) -> Policy:
+        meta = {"agent": agent_name, "hidden": list(hidden), "obs_dim": spec.dim, "observation": spec.to_dict(),
+                **agent.policy_meta()}
+        return cls(agent.policy_network(), meta, "in memory")
+
+    def observation(self, steps, k: int, soc: float) -> np.ndarray:
+        if self._cache is None or self._cache[0] != id(steps):
+            self._cache = (id(steps), TrainingSet.from_steps([steps]))
+        d = self._cache[1]
+        observe_batch(self._codes, self.spec.centre, self.spec.scale, d.vbar, d.accel, d.pd, d.v1, d.start, d.length,
+                      np.zeros(1, np.int64), np.array([k], np.int64), np.array([float(soc)]), self._obs)
+        return self._obs[0].copy()
+
+    def engine_power_w(self, steps, k: int, soc: float) -> float:
+        """The requested engine power (W) at step k of `steps` with the battery at `soc`."""
+        obs = torch.as_tensor(self.observation(steps, k, soc)[None], dtype=torch.float32)
+        with torch.no_grad():
+            out = self.net(obs)
+        if self.kind == "q":
+            return float(self.meta["levels_w"][int(out.argmax(dim=-1)[0])])
+        return float(self._amap.to_w(float(out.double().numpy()[0])))
+
+    def controller(self, steps):
+        """`policy(k, soc) -> W` for `hevems_cli.model.api.rollout`."""
+        return lambda k, soc: self.engine_power_w(steps, k, soc)
+
+
+def _build_net(meta: dict) -> torch.nn.Module:
+    from hevems_cli.agents.ddpg import Actor
+    from hevems_cli.agents.dql import QNetwork
+
+    if meta["kind"] == "q":
+        return QNetwork(meta["obs_dim"], meta["hidden"], np.asarray(meta["levels_w"], float))
+    return Actor(meta["obs_dim"], meta["hidden"], meta["action_low_w"], meta["action_high_w"],
+                 meta.get("p_on_min_w", 0.0))
+
+
+def _policy_dir(ref: str, tracking_uri: str | None) -> Path:
+    p = Path(ref).expanduser()
+    for cand in (p, p / "policy"):
+        if (cand / "policy.json").exists():
+            return cand
+    if p.exists():
+        raise HevError(f"{ref}: no policy.json here or in {p / 'policy'} (is it a train output dir?)")
+    from mlflow.tracking import MlflowClient
+
+    from hevems_cli.tracking import tracking_uri as default_uri
+
+    uri = default_uri(tracking_uri)
+    client = MlflowClient(tracking_uri=uri)
+    try:
+        run = client.get_run(ref)
+    except Exception as exc:  # mlflow raises its own exception types for unknown ids
+        raise HevError(f"{ref}: neither a policy directory nor a run id in the tracking store {uri}") from exc
+    out = run.data.tags.get("hev.output_dir")
+    if out and (Path(out) / "policy" / "policy.json").exists():
+        return Path(out) / "policy"
+    import mlflow.artifacts
+
+    try:
+        local = mlflow.artifacts.download_artifacts(run_id=ref, artifact_path="policy", tracking_uri=uri)
+    except Exception as exc:
+        raise HevError(f"run {ref}: has no 'policy' artifact (not a finished train run?)") from exc
+    return Path(local)
+
+
+def load_policy(run_id_or_dir: str | Path, tracking_uri: str | None = None) -> Policy:
+    """A policy from a train output dir, its `policy/` dir, or an MLflow run id (its output dir when
+    it is still on this machine, else the `policy` artifact)."""
+    d = _policy_dir(str(run_id_or_dir), tracking_uri)
+    try:
+        meta = json.loads((d / "policy.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise HevError(f"{d / 'policy.json'}: unreadable ({exc})") from exc
+    if meta.get("format") != POLICY_FORMAT:
+        raise HevError(f"{d / 'policy.json'}: unknown policy format {meta.get('format')!r}")
+    net = _build_net(meta)
+    net.load_state_dict(torch.load(d / "actor.pt", map_location="cpu", weights_only=True))
+    return Policy(net, meta, str(d))

@@ -1,0 +1,197 @@
+"""The training environment against the model it wraps (hevems_cli.env)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+from hevems_cli.configs.train import EnvConfig
+from hevems_cli.cycles import Cycle
+from hevems_cli.env import HevEnv, TrainingSet, VecEnv, obs_spec, run_open_loop
+from hevems_cli.errors import HevError
+from hevems_cli.model import powertrain as K
+from hevems_cli.model.api import PROJECTION_GRID_W, evaluate_actions, prepare_steps, rollout
+from hevems_cli.model.build import build_powertrain
+
+PROBLEM = ProblemConfig()
+
+
+@pytest.fixture(scope="module")
+def pt():
+    return build_powertrain(VehicleConfig())
+
+
+@pytest.fixture(scope="module")
+def two_cycles(pt):
+    return [prepare_steps(pt, Cycle.standard("nycc")), prepare_steps(pt, Cycle.standard("japan_10_15"))]
+
+
+def _spec(features=("speed", "accel", "soc", "p_demand", "time_frac")):
+    return obs_spec(EnvConfig(features=list(features)), PROBLEM.soc_ref)
+
+
+def test_one_step_equals_the_model_kernels_for_the_same_action(pt, two_cycles):
+    """Fuel, next SoC and reward of an env step are step_outcome/stage_cost of the same action."""
+    data = TrainingSet.from_steps(two_cycles)
+    env = VecEnv(pt, data, _spec(), PROBLEM, 2, reward_scale_g=2.0)
+    rng = np.random.default_rng(1)
+    env.reset(np.array([0, 1]))
+    soc = env.soc.copy()
+    out = K.new_split_buffer()
+    checked = 0
+    for _ in range(200):
+        idx = env.step_index()
+        req = rng.uniform(-5000, 40000, 2)
+        _, reward, _, applied, fuel = env.step(req)
+        for b in range(2):
+            i = idx[b]
+            a = K.project_action(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], req[b], soc[b],
+                                 PROJECTION_GRID_W, out)
+            ok, nxt, f = K.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], a, soc[b], out)
+            assert ok and applied[b] == a
+            assert fuel[b] == f and env.soc[b] == nxt
+            assert reward[b] == -K.stage_cost(f, nxt, PROBLEM.soc_ref, PROBLEM.delta) / 2.0
+            checked += 1
+        soc = env.soc.copy()
+    assert checked == 400
+
+
+def test_projected_actions_are_feasible_and_feasible_ones_untouched(pt, two_cycles):
+    data = TrainingSet.from_steps(two_cycles[:1])
+    env = VecEnv(pt, data, _spec(), PROBLEM, 1)
+    out = K.new_split_buffer()
+    rng = np.random.default_rng(2)
+    env.reset(np.array([0]))
+    moved = 0
+    while env.active.any():
+        i, soc = env.step_index()[0], env.soc[0]
+        req = rng.uniform(0.0, pt.pe_max_w)
+        feasible_as_asked, _, _ = K.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], req, soc, out)
+        _, _, _, applied, _ = env.step(np.array([req]))
+        ok, _, _ = K.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], applied[0], soc, out)
+        assert ok  # whatever was asked, the applied action is feasible
+        if feasible_as_asked and data.pd[i] > 0:
+            assert applied[0] == req
+        else:
+            moved += 1
+    assert moved > 0  # random requests do hit infeasible ones (the projection was exercised)
+
+
+def test_an_episode_of_a_policy_equals_model_rollout(pt, two_cycles):
+    """Closed loop: the env and model.api.rollout give the same trajectory for the same policy."""
+    steps = two_cycles[1]
+    data = TrainingSet.from_steps([steps])
+    env = VecEnv(pt, data, _spec(), PROBLEM, 1)
+
+    def policy(k, soc):
+        return max(0.0, steps.p_demand_w[k] + 30000.0 * (0.6 - soc))
+
+    ref = rollout(pt, steps, policy, PROBLEM.soc_initial, PROBLEM.soc_ref, PROBLEM.delta)
+    env.reset(np.array([0]))
+    fuel, applied = [], []
+    while env.active.any():
+        k = int(env.k[0])
+        _, _, _, a, f = env.step(np.array([policy(k, env.soc[0])]))
+        fuel.append(f[0])
+        applied.append(a[0])
+    assert np.array_equal(np.array(fuel), ref["fuel_g"].to_numpy())
+    assert np.array_equal(np.array(applied), ref["p_engine_w"].to_numpy())
+    assert env.soc[0] == ref["soc_next"].iloc[-1]
+
+
+def test_open_loop_episode_equals_evaluate_actions(pt, two_cycles):
+    steps = two_cycles[0]
+    data = TrainingSet.from_steps([steps])
+    pe = np.random.default_rng(3).uniform(0, 30000, steps.n)
+    ep = run_open_loop(pt, data, _spec(), PROBLEM, 0, pe)
+    ref = evaluate_actions(pt, steps, pe, PROBLEM.soc_initial, PROBLEM.soc_ref, PROBLEM.delta)
+    assert np.array_equal(ep["fuel_g"], ref["fuel_g"].to_numpy())
+    assert np.array_equal(ep["soc"][1:], ref["soc_next"].to_numpy())
+
+
+def test_soc_window_is_feasibility_not_a_clamp(pt, two_cycles):
+    """A never-start policy cannot get free energy: SoC never goes below the window, and the engine
+    is started by the projection when the battery alone would leave it."""
+    steps = two_cycles[1]
+    data = TrainingSet.from_steps([steps])
+    low = ProblemConfig(soc_initial=0.205)
+    env = VecEnv(pt, data, _spec(), low, 1)
+    env.reset(np.array([0]))
+    started = 0
+    while env.active.any():
+        _, _, _, applied, _ = env.step(np.array([0.0]))
+        started += applied[0] > 0
+        assert env.soc[0] >= pt.soc_min - 1e-12 or env.dead_end[0]
+    assert started > 0
+
+
+def test_observation_features_and_normalisation(pt, two_cycles):
+    steps = two_cycles[0]
+    data = TrainingSet.from_steps([steps])
+    cfg = EnvConfig(features=["speed", "accel", "soc", "p_demand", "time_frac"])
+    env = VecEnv(pt, data, obs_spec(cfg, 0.6), PROBLEM, 1)
+    env.reset(np.array([0]))
+    for _ in range(37):
+        env.step(np.array([0.0]))
+    obs = env.observe()[0]
+    k = 37
+    expect = [steps.vbar_mps[k] / cfg.speed_scale_mps, steps.accel_mps2[k] / cfg.accel_scale_mps2,
+              (env.soc[0] - 0.6) / cfg.soc_scale, steps.p_demand_w[k] / cfg.p_demand_scale_w,
+              (k / steps.n - 0.5) / 0.5]
+    assert obs == pytest.approx(expect, rel=1e-12, abs=1e-12)
+    with pytest.raises(HevError, match="unknown feature"):
+        obs_spec(EnvConfig(features=["speed", "gear"]), 0.6)
+
+
+def test_gymnasium_check_env_passes(pt, two_cycles):
+    from gymnasium.utils.env_checker import check_env
+
+    env = HevEnv(pt, TrainingSet.from_steps(two_cycles), _spec(), PROBLEM, action_low_w=-10000.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
+
+
+def test_vectorised_core_and_gymnasium_wrapper_agree(pt, two_cycles):
+    """The same requests give the same observations, rewards and applied actions in both."""
+    data = TrainingSet.from_steps(two_cycles)
+    spec = _spec()
+    gym_env = HevEnv(pt, data, spec, PROBLEM)
+    core = VecEnv(pt, data, spec, PROBLEM, 2)
+    rng = np.random.default_rng(4)
+    obs_core = core.reset(np.array([0, 1]))
+    for c in (0, 1):
+        obs, info = gym_env.reset(options={"cycle": c})
+        assert info["cycle"] == data.names[c]
+        assert np.array_equal(obs, obs_core[c].astype(np.float32))
+    gym_env.reset(options={"cycle": 1})
+    env_b = 1
+    steps = 0
+    done = False
+    while not done:
+        u = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+        req = np.array([gym_env.request_w(x) for x in u])
+        obs_c, r_c, d_c, a_c, _ = core.step(req)
+        obs_g, r_g, done, truncated, info = gym_env.step(u[env_b:env_b + 1])
+        assert info["requested_engine_power_w"] == req[env_b]
+        assert not truncated
+        assert r_g == r_c[env_b] and info["applied_engine_power_w"] == a_c[env_b]
+        assert np.array_equal(obs_g, obs_c[env_b].astype(np.float32))
+        assert done == d_c[env_b]
+        steps += 1
+    assert steps == two_cycles[1].n
+
+
+def test_bad_requests_fail_in_one_line(pt, two_cycles):
+    data = TrainingSet.from_steps(two_cycles[:1])
+    with pytest.raises(HevError, match="num_envs"):
+        VecEnv(pt, data, _spec(), PROBLEM, 0)
+    env = VecEnv(pt, data, _spec(), PROBLEM, 2)
+    with pytest.raises(HevError, match="cycle assignment"):
+        env.reset(np.array([0, 3]))
+    env.reset(np.array([0]))
+    with pytest.raises(HevError, match="engine powers"):
+        env.step(np.zeros(3))

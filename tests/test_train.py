@@ -1,0 +1,257 @@
+"""`hev train` end to end: resume equality, determinism, NaN handling, MLflow, policies, sweeps."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from hevems_cli.agents import load_policy
+from hevems_cli.agents.replay import ReplayBuffer
+from hevems_cli.agents.train import TrainingDivergedError, train
+from hevems_cli.cli import app
+from hevems_cli.cycles import Cycle
+from hevems_cli.env.core import VecEnv
+from hevems_cli.errors import HevError
+from hevems_cli.model.api import prepare_steps, rollout
+from hevems_cli.model.build import build_powertrain
+
+runner = CliRunner()
+
+
+def short_cycle(where: Path) -> list[str]:
+    """A 209 s cycle (the first hill of Japan 10-15, ending at a standstill): fast DP, fast episodes."""
+    path = where / "short.csv"
+    if not path.exists():
+        c = Cycle.standard("japan_10_15")
+        pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
+    return ["cycle=file", f"cycle.path={path}", "cycle.name=short"]
+
+
+@pytest.fixture
+def small(workdir) -> list[str]:
+    return ["experiment=smoke", *short_cycle(workdir), "tracking.enabled=false", "train.plots=false"]
+
+
+def _compose(overrides: list[str]):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from hevems_cli.configs import register_configs
+    from hevems_cli.paths import CONF_DIR
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return OmegaConf.to_object(compose("train", overrides=overrides))
+
+
+def _weights(out_dir: Path) -> dict:
+    return torch.load(out_dir / "policy" / "actor.pt", weights_only=True)
+
+
+def _same(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+AGENT_VARIANTS = {
+    "ddpg": ["agent=ddpg", "agent.prioritized=true", "agent.noise=ou"],
+    "ddpg_expert": ["agent=ddpg_expert", "agent.bc_weight=1.0"],
+    "dql": ["agent=dql", "agent.prioritized=true"],
+}
+
+
+@pytest.mark.parametrize("agent", list(AGENT_VARIANTS))
+def test_killed_and_resumed_run_ends_identical_to_an_uninterrupted_one(workdir, small, monkeypatch, agent):
+    ov = small + AGENT_VARIANTS[agent] + ["train.episodes=4", "train.num_envs=1", "train.checkpoint_every=2",
+                                          "train.eval_every=100", "agent.updates_per_step=0.1"]
+    whole = train(_compose(ov), workdir / "whole")
+
+    calls = {"n": 0}
+    reset = VecEnv.reset
+
+    def crash_at_episode_4(self, cycles):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt("killed")
+        return reset(self, cycles)
+
+    monkeypatch.setattr(VecEnv, "reset", crash_at_episode_4)
+    with pytest.raises(KeyboardInterrupt):
+        train(_compose(ov), workdir / "killed")
+    monkeypatch.setattr(VecEnv, "reset", reset)
+    assert not (workdir / "killed/policy").exists()
+    resumed = train(_compose(ov + [f"resume={workdir / 'killed'}"]), workdir / "resumed")
+    assert resumed["resumed_from"] and resumed["episodes"] == whole["episodes"] == 4
+    assert resumed["updates"] == whole["updates"] > 0
+    assert _same(_weights(workdir / "whole"), _weights(workdir / "resumed"))
+    a = pd.read_csv(workdir / "whole/learning_curve.csv").drop(columns=["wall_s"])
+    b = pd.read_csv(workdir / "resumed/learning_curve.csv").drop(columns=["wall_s"])
+    pd.testing.assert_frame_equal(a, b)
+    assert resumed["fuel_g"] == whole["fuel_g"]
+
+
+def test_max_wall_s_stops_with_a_checkpoint_that_resumes_to_the_same_result(workdir, small):
+    ov = small + ["agent=ddpg", "train.episodes=4", "train.num_envs=2", "train.checkpoint_every=100"]
+    train(_compose(ov), workdir / "whole")
+    part = train(_compose(ov + ["train.max_wall_s=0.001"]), workdir / "part")
+    assert part["stopped_early"] and part["episodes"] == 2  # one round of 2 envs, then the budget is spent
+    assert (workdir / "part/checkpoints/last.pt").exists()
+    rest = train(_compose(ov + [f"resume={workdir / 'part'}"]), workdir / "rest")
+    assert rest["episodes"] == 4 and not rest["stopped_early"]
+    assert _same(_weights(workdir / "whole"), _weights(workdir / "rest"))
+
+
+def test_same_seed_same_result_and_another_seed_differs(workdir, small):
+    ov = small + ["agent=ddpg_expert", "train.episodes=2"]
+    a = train(_compose(ov + ["seed=3"]), workdir / "a")
+    b = train(_compose(ov + ["seed=3"]), workdir / "b")
+    train(_compose(ov + ["seed=4"]), workdir / "c")
+    assert _same(_weights(workdir / "a"), _weights(workdir / "b"))
+    assert a["fuel_g"] == b["fuel_g"] and a["updates"] == b["updates"]
+    assert not _same(_weights(workdir / "a"), _weights(workdir / "c"))
+
+
+def test_resume_refuses_a_checkpoint_of_another_config(workdir, small):
+    train(_compose(small + ["agent=ddpg"]), workdir / "a")
+    with pytest.raises(HevError, match="agent.lr_critic"):
+        train(_compose(small + ["agent=ddpg", "agent.lr_critic=0.01", f"resume={workdir / 'a'}"]), workdir / "b")
+    with pytest.raises(HevError, match="no checkpoints/last.pt"):
+        train(_compose(small + ["agent=ddpg", f"resume={workdir}"]), workdir / "c")
+
+
+def test_nan_loss_stops_training_with_a_clear_error(workdir, small, monkeypatch):
+    sample = ReplayBuffer.sample
+
+    def poisoned(self, *args, **kwargs):
+        rows, batch, w = sample(self, *args, **kwargs)
+        batch["reward"] = np.full_like(batch["reward"], np.nan)
+        return rows, batch, w
+
+    monkeypatch.setattr(ReplayBuffer, "sample", poisoned)
+    with pytest.raises(TrainingDivergedError, match="critic_loss is nan at episode 1"):
+        train(_compose(small + ["agent=dql"]), workdir / "nan")
+    # through the CLI: one line, exit code 2, the MLflow run FAILED
+    from mlflow.tracking import MlflowClient
+
+    res = runner.invoke(app, ["train", "experiment=smoke", *short_cycle(workdir), "agent=ddpg", "train.plots=false",
+                              f"hydra.run.dir={workdir}/cli"])
+    assert res.exit_code == 2
+    assert "hev train: error: ddpg: critic_loss is nan" in res.output
+    client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("hev-train")
+    runs = client.search_runs([exp.experiment_id])
+    assert [r.info.status for r in runs] == ["FAILED"]
+
+
+def test_hev_train_cli_tracks_episodes_and_writes_a_loadable_policy(workdir):
+    from mlflow.tracking import MlflowClient
+
+    res = runner.invoke(app, ["train", "experiment=smoke", *short_cycle(workdir), "agent=ddpg_expert",
+                              "train.episodes=4", "train.log_every=1", f"hydra.run.dir={workdir}/run"])
+    assert res.exit_code == 0, res.output
+    out = workdir / "run"
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("episodes", "wall_s", "updates", "fuel_g", "soc_final", "fuel_corrected_g", "dp_fuel_g",
+                "gap_to_dp_pct", "mlflow_run_id", "train_wall_s", "episodes_to_5pct", "episodes_to_3pct"):
+        assert key in summary, key
+    assert summary["episodes"] == 4
+    assert summary["gap_to_dp_pct"] == pytest.approx(
+        100 * (summary["fuel_corrected_g"] - summary["dp_fuel_g"]) / summary["dp_fuel_g"])
+    for f in ("learning_curve.csv", "learning_curve.png", "policy/actor.pt", "policy/policy.json",
+              "checkpoints/last.pt", "trajectory_short.parquet", "soc_short.png"):
+        assert (out / f).stat().st_size > 0, f
+    curve = pd.read_csv(out / "learning_curve.csv")
+    assert curve["episode"].tolist() == [1, 2, 3, 4]
+    client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
+    run_id = summary["mlflow_run_id"]
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED" and run.data.tags["hev.agent"] == "ddpg_expert"
+    for key in ("train/total_reward", "train/fuel_g", "train/soc_final", "train/fuel_corrected_g",
+                "train/gap_to_dp_pct", "train/wall_s"):
+        hist = client.get_metric_history(run_id, key)
+        assert sorted(m.step for m in hist) == [1, 2, 3, 4], key
+    reward = {m.step: m.value for m in client.get_metric_history(run_id, "train/total_reward")}
+    assert reward[3] == pytest.approx(curve["total_reward"].iloc[2])
+    arts = {a.path for a in client.list_artifacts(run_id, "policy")}
+    assert {"policy/actor.pt", "policy/policy.json"} <= arts
+
+    # the policy by run id rolls out to the summary's greedy figures (evaluation only calls rollout)
+    pt = build_powertrain(_compose(["experiment=smoke"]).vehicle)
+    steps = prepare_steps(pt, Cycle.from_file(workdir / "short.csv"))
+    for ref in (run_id, str(out)):
+        policy = load_policy(ref)
+        traj = rollout(pt, steps, policy.controller(steps), 0.6, 0.6, 500.0)
+        assert float(traj["fuel_g"].sum()) == pytest.approx(summary["fuel_g"], rel=1e-12)
+    meta = json.loads((out / "policy/policy.json").read_text())
+    assert meta["agent"] == "ddpg_expert" and meta["observation"]["features"]
+    # without the output dir the artifact store serves the policy
+    (out / "policy/actor.pt").rename(out / "actor.bak")
+    (out / "policy/policy.json").unlink()
+    assert load_policy(run_id).engine_power_w(steps, 5, 0.6) == policy.engine_power_w(steps, 5, 0.6)
+
+    # resume by run id, with a larger budget
+    res = runner.invoke(app, ["train", "experiment=smoke", *short_cycle(workdir), "agent=ddpg_expert",
+                              "train.episodes=6", f"resume={run_id}", f"hydra.run.dir={workdir}/more"])
+    assert res.exit_code == 0, res.output
+    more = json.loads((workdir / "more/summary.json").read_text())
+    assert more["episodes"] == 6 and more["resumed_from"] == run_id
+    assert client.get_run(more["mlflow_run_id"]).data.tags["upstream.resumed_from"] == run_id
+
+
+def test_training_on_a_set_of_cycles(workdir, small):
+    s = train(_compose(small + ["agent=dql", "train.cycles=[nycc,japan_10_15]", "train.episodes=2"]),
+              workdir / "set")
+    assert s["training_cycles"] == "nycc,japan_10_15"
+    assert s["dp_fuel_g"] == pytest.approx(s["nycc.dp_fuel_g"] + s["japan_10_15.dp_fuel_g"])
+    curve = pd.read_csv(workdir / "set/learning_curve.csv")
+    assert curve["cycle"].tolist() == ["nycc", "japan_10_15"]
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("agent.name=ppo", "agent.name"),
+    ("train.episodes=0", "train.episodes"),
+    ("env.features=[speed,gear]", "env.features"),
+    ("train.cycles=[nosuchcycle]", "nosuchcycle"),
+    ("expert=logged", "p_engine_w"),
+])
+def test_bad_input_is_one_line(workdir, override, needle):
+    res = runner.invoke(app, ["train", "experiment=smoke", *short_cycle(workdir), "tracking.enabled=false", override,
+                              f"hydra.run.dir={workdir}/bad"])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.startswith("hev train: error:")]
+    assert len(lines) == 1 and needle in lines[0], res.output
+
+
+@pytest.mark.parametrize("launcher", ["joblib", "basic"])
+def test_two_job_multirun_gives_a_parent_and_two_finished_children(workdir, launcher):
+    from mlflow.tracking import MlflowClient
+
+    env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{workdir / 'mlflow.db'}", "HEV_NO_PROGRESS": "1"}
+    args = [sys.executable, "-m", "hevems_cli.cli", "train", "-m", "agent=ddpg,dql", "experiment=smoke",
+            *short_cycle(workdir), "train.plots=false", f"hydra/launcher={launcher}", f"hydra.sweep.dir={workdir}/sweep"]
+    if launcher == "joblib":
+        args.append("hydra.launcher.n_jobs=2")
+    res = subprocess.run(args, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "2 of 2 jobs finished" in res.stdout, res.stdout[-2000:]
+    client = MlflowClient(tracking_uri=env["MLFLOW_TRACKING_URI"])
+    exp = client.get_experiment_by_name("hev-train")
+    runs = client.search_runs([exp.experiment_id])
+    parents = [r for r in runs if "mlflow.parentRunId" not in r.data.tags]
+    children = [r for r in runs if "mlflow.parentRunId" in r.data.tags]
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert len(children) == 2
+    assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parents[0].info.run_id}
+    assert sorted(r.data.tags["hev.agent"] for r in children) == ["ddpg", "dql"]
+    assert all(r.info.status == "FINISHED" for r in children)
+    for r in children:  # every episode's metrics made it into the store
+        assert len(client.get_metric_history(r.info.run_id, "train/total_reward")) == 2
+        assert (Path(r.data.tags["hev.output_dir"]) / "policy/actor.pt").exists()
