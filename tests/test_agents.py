@@ -143,7 +143,7 @@ def test_ddpg_expert_with_full_epsilon_reproduces_the_dp_fuel(workdir):
 
     cfg = _compose(["experiment=smoke", "cycle=nycc", "agent=ddpg_expert", "expert=dp", "train.episodes=2",
                     "train.num_envs=2", "agent.expert_eps0=1.0", "agent.expert_eps_decay=false",
-                    "agent.expert_noise_std=0.0", "tracking.enabled=false"])
+                    "agent.expert_noise_std=0.0", "train.soc_initial_spread=0", "tracking.enabled=false"])
     s = train(cfg, workdir / "run")
     dp = solve_cached(cfg.vehicle, Cycle.standard("nycc"), cfg.problem, cfg.dp, cfg.dp.cache_dir)
     import pandas as pd
@@ -169,7 +169,8 @@ def test_ddpg_expert_from_a_logged_engine_power_channel(workdir):
     trip = str(cat[cat["source"] == "can10hz"].sort_values("samples")["trip_id"].iloc[0])
     cfg = _compose(["experiment=smoke", f"train.cycles=[{trip}]", "agent=ddpg_expert", "expert=logged",
                     "train.episodes=1", "train.num_envs=1", "agent.expert_eps0=1.0", "agent.expert_eps_decay=false",
-                    "agent.expert_noise_std=0.0", "tracking.enabled=false", "train.plots=false"])
+                    "agent.expert_noise_std=0.0", "train.soc_initial_spread=0", "tracking.enabled=false",
+                    "train.plots=false"])
     train(cfg, workdir / "run")
     cycle = resolve_named_trip(trip, "data/catalog")
     p = pd.read_parquet(cycle.source)["p_engine_w"].to_numpy()

@@ -77,11 +77,11 @@ def test_killed_and_resumed_run_ends_identical_to_an_uninterrupted_one(workdir, 
     calls = {"n": 0}
     reset = VecEnv.reset
 
-    def crash_at_episode_4(self, cycles):
+    def crash_at_episode_4(self, *args):
         calls["n"] += 1
         if calls["n"] == 4:
             raise KeyboardInterrupt("killed")
-        return reset(self, cycles)
+        return reset(self, *args)
 
     monkeypatch.setattr(VecEnv, "reset", crash_at_episode_4)
     with pytest.raises(KeyboardInterrupt):
@@ -255,3 +255,17 @@ def test_two_job_multirun_gives_a_parent_and_two_finished_children(workdir, laun
     for r in children:  # every episode's metrics made it into the store
         assert len(client.get_metric_history(r.info.run_id, "train/total_reward")) == 2
         assert (Path(r.data.tags["hev.output_dir"]) / "policy/actor.pt").exists()
+
+
+def test_training_episodes_start_at_spread_socs_and_are_corrected_from_there(workdir, small):
+    train(_compose(small + ["agent=dql", "train.episodes=4", "train.num_envs=4", "train.soc_initial_spread=0.1"]),
+          workdir / "spread")
+    curve = pd.read_csv(workdir / "spread/learning_curve.csv")
+    s0 = curve["soc_initial"].to_numpy()
+    assert len(set(s0)) == 4 and np.all(np.abs(s0 - 0.6) <= 0.1)
+    # an episode that ends where it started needs no correction: corrected - fuel = F(s0) - F(sN)
+    from hevems_cli.metrics import corrected_fuel_equivalence
+
+    row = curve.iloc[0]
+    same = corrected_fuel_equivalence(row["fuel_g"], row["soc_final"], row["soc_initial"], 1.0)
+    assert np.sign(row["fuel_corrected_g"] - row["fuel_g"]) == np.sign(same - row["fuel_g"])

@@ -17,5 +17,6 @@ env:
   shaping: none
 train:
   episodes: 1000
+  soc_initial_spread: 0.0
   eval_every: 10
   checkpoint_every: 100

@@ -44,10 +44,12 @@ class CycleRef:
     curve_fuel_g: np.ndarray | None = None
     dp_trajectory: pd.DataFrame | None = field(default=None, repr=False)
 
-    def corrected(self, fuel_g: float, soc_final: float) -> float:
+    def corrected(self, fuel_g: float, soc_final: float, soc_start: float | None = None) -> float:
+        """Fuel corrected to SoC_N = SoC_0 (an episode that started elsewhere: SoC_N = its start)."""
+        s0 = self.soc_initial if soc_start is None else soc_start
         if self.curve_soc is not None and len(self.curve_soc) >= 2:
-            return metrics.corrected_fuel_dp(fuel_g, soc_final, self.soc_initial, self.curve_soc, self.curve_fuel_g)
-        return metrics.corrected_fuel_equivalence(fuel_g, soc_final, self.soc_initial, self.g_per_soc)
+            return metrics.corrected_fuel_dp(fuel_g, soc_final, s0, self.curve_soc, self.curve_fuel_g)
+        return metrics.corrected_fuel_equivalence(fuel_g, soc_final, s0, self.g_per_soc)
 
     def g_per_soc_dp(self) -> float:
         """Least-squares slope of DP's fuel-final-SoC curve (the constant factor without one)."""
@@ -62,10 +64,10 @@ class CycleRef:
             return bool(np.min(self.curve_soc) - 1e-9 <= soc_final <= np.max(self.curve_soc) + 1e-9)
         return abs(soc_final - self.soc_initial) <= span + 1e-9
 
-    def gap_pct(self, fuel_g: float, soc_final: float) -> float:
+    def gap_pct(self, fuel_g: float, soc_final: float, soc_start: float | None = None) -> float:
         if not np.isfinite(self.dp_fuel_g):
             return float("nan")
-        return metrics.gap_to_dp_pct(self.corrected(fuel_g, soc_final), self.dp_fuel_g)
+        return metrics.gap_to_dp_pct(self.corrected(fuel_g, soc_final, soc_start), self.dp_fuel_g)
 
 
 @dataclass

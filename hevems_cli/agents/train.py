@@ -200,9 +200,13 @@ def _plot_curve(curve: pd.DataFrame, path: Path, title: str) -> Path:
     from hevems_cli.plots import _save, plt
 
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    ax1.plot(curve["episode"], curve["total_reward"], lw=0.8, color="tab:blue")
-    ax1.set_ylabel("total reward per episode")
+    ax1.plot(curve["episode"], curve["total_reward"], lw=0.8, color="tab:blue", label="total reward (seed Eq. 10)")
+    if "shaped_return" in curve and not np.allclose(curve["shaped_return"], curve["total_reward"]):
+        ax1.plot(curve["episode"], curve["shaped_return"], lw=0.8, color="tab:orange",
+                 label="return of the training signal (shaped)")
+    ax1.set_ylabel("per episode [g of cost]")
     ax1.grid(alpha=0.3)
+    ax1.legend(loc="best", fontsize=8)
     ax1.set_title(title)
     ev = curve.dropna(subset=["eval_gap_to_dp_pct"]) if "eval_gap_to_dp_pct" in curve else curve.iloc[:0]
     if len(ev):
@@ -270,6 +274,8 @@ def train(cfg, out_dir: Path | None = None, run=None, data: TrainingData | None 
         raise HevError(f"train.episodes must be >= 1, got {t.episodes}")
     if t.checkpoint_every < 1 or t.eval_every < 1 or t.log_every < 1:
         raise HevError("train.checkpoint_every, eval_every and log_every must be >= 1")
+    if not 0.0 <= t.soc_initial_spread < 0.3:
+        raise HevError(f"train.soc_initial_spread must lie in [0, 0.3), got {t.soc_initial_spread}")
     torch.set_num_threads(max(1, int(t.threads)))
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -352,10 +358,13 @@ def train(cfg, out_dir: Path | None = None, run=None, data: TrainingData | None 
         n = min(b, t.episodes - state.episode)
         ep_ids = state.episode + np.arange(b)
         progress = ep_ids / t.episodes
-        obs = env.reset(ep_ids[:n] % n_cyc)
+        soc_start = np.full(n, float(cfg.problem.soc_initial))
+        if t.soc_initial_spread > 0.0:
+            soc_start = soc_start + rng.uniform(-t.soc_initial_spread, t.soc_initial_spread, n)
+        obs = env.reset(ep_ids[:n] % n_cyc, soc_start)
         agent.reset_noise()
         beta = a.per_beta0 + (1.0 - a.per_beta0) * min(1.0, state.episode / t.episodes)
-        reward_sum, fuel_sum, cost_sum = np.zeros(b), np.zeros(b), np.zeros(b)
+        reward_sum, shaped_sum, fuel_sum, cost_sum = np.zeros(b), np.zeros(b), np.zeros(b), np.zeros(b)
         from_expert_n, steps_n = np.zeros(b), np.zeros(b)
         dead = np.zeros(b, bool)
         losses: list[dict] = []
@@ -376,6 +385,7 @@ def train(cfg, out_dir: Path | None = None, run=None, data: TrainingData | None 
                 buf.add(obs[m][moved], agent.to_unit(request[m][moved]), shaped[m][moved], next_obs[m][moved],
                         done[m][moved], None if bc_target is None else bc_target[moved])
             reward_sum += r
+            shaped_sum += np.where(m, shaped, 0.0)
             fuel_sum += fuel
             cost_sum += env.cost_g
             from_expert_n += from_expert & m
@@ -403,10 +413,12 @@ def train(cfg, out_dir: Path | None = None, run=None, data: TrainingData | None 
             c = int(ep_ids[j] % n_cyc)
             ref = td.refs[c]
             soc_n = float(env.soc[j])
+            s0 = float(soc_start[j])
             row = {"episode": int(ep_ids[j] + 1), "cycle": ref.name, "total_reward": float(reward_sum[j]),
-                   "cost_g": float(cost_sum[j]), "fuel_g": float(fuel_sum[j]), "soc_final": soc_n,
-                   "fuel_corrected_g": ref.corrected(fuel_sum[j], soc_n),
-                   "gap_to_dp_pct": ref.gap_pct(fuel_sum[j], soc_n) if not dead[j] else float("nan"),
+                   "shaped_return": float(shaped_sum[j]),
+                   "cost_g": float(cost_sum[j]), "fuel_g": float(fuel_sum[j]), "soc_initial": s0, "soc_final": soc_n,
+                   "fuel_corrected_g": ref.corrected(fuel_sum[j], soc_n, s0),
+                   "gap_to_dp_pct": ref.gap_pct(fuel_sum[j], soc_n, s0) if not dead[j] else float("nan"),
                    "expert_fraction": float(from_expert_n[j] / max(steps_n[j], 1)), "dead_end": float(dead[j]),
                    "wall_s": state.wall_s, "updates": float(state.updates), **mean_loss}
             state.curve.append(row)

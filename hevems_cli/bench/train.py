@@ -14,7 +14,9 @@ until the greedy actor is within 5 % and 3 % of DP (SoC-corrected) on the traini
    one at a time); the greedy actor evaluated after every round of 8 episodes; episodes and
    training seconds until within 5 % / 3 % with its final SoC inside the SoC correction's range
    ("-": not within the budget), the final gap, and the 1-minute load average at the end of the
-   run (the machine is shared). Ratios: ddpg and dql episodes-to-5 % against ddpg_expert's.
+   run (the machine is shared). Then the same with one env (the actor evaluated after every
+   episode) for the first 16 episodes (--quick: 8), which resolves what rounds of 8 cannot.
+   Ratios: episodes to 3 % against ddpg_expert's.
 4. (not with --quick) the seed's 1000-episode ddpg_expert run (`experiment=paper`) on the
    training cycle, stopped at 30 min (`train.max_wall_s`): its wall time, or the time the
    measured episodes/s project.
@@ -178,16 +180,43 @@ def _one_run(args) -> dict:
             "dp_fuel_g": s["dp_fuel_g"], "out_dir": out}
 
 
-def bench_convergence(cycle: str, quick: bool, out_root: Path, workers: int) -> list[dict]:
-    seeds = (0,) if quick else (0, 1, 2)
-    extra = ["train.episodes=24"] if quick else ["train.episodes=96"]
-    jobs = [(a, s, cycle, extra, str(out_root / f"{a}_seed{s}")) for s in seeds for a in AGENTS]
+def bench_convergence(cycle: str, seeds, overrides: list[str], out_root: Path, workers: int) -> list[dict]:
+    jobs = [(a, s, cycle, overrides, str(out_root / f"{a}_seed{s}")) for s in seeds for a in AGENTS]
     if workers > 1:
         import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
 
-        with mp.get_context("spawn").Pool(workers) as pool:
-            return pool.map(_one_run, jobs)
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            return list(pool.map(_one_run, jobs))
     return [_one_run(j) for j in jobs]
+
+
+def _print_convergence(title: str, conv: list[dict]) -> dict:
+    print(f"\n{title}")
+    print("| agent | seed | episodes | train s | to 5 %: episodes | s | to 3 %: episodes | s | final gap % | "
+          "final SoC | load |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in conv:
+        print(f"| {r['agent']} | {r['seed']} | {r['episodes']} | {r['train_wall_s']:.0f} | "
+              f"{_fmt(r['episodes_to_5pct'])} | {_fmt(r['wall_s_to_5pct'], 0)} | {_fmt(r['episodes_to_3pct'])} | "
+              f"{_fmt(r['wall_s_to_3pct'], 0)} | {r['gap_to_dp_pct']:.2f} | {r['soc_final']:.3f} | "
+              f"{r['load_at_end']:.1f} |")
+    summary = {}
+    for a in AGENTS:
+        rs = [r for r in conv if r["agent"] == a]
+        summary[a] = {"median_episodes_to_5pct": _median([r["episodes_to_5pct"] for r in rs]),
+                      "median_episodes_to_3pct": _median([r["episodes_to_3pct"] for r in rs]),
+                      "median_wall_s_to_3pct": _median([r["wall_s_to_3pct"] for r in rs]),
+                      "reached_3pct": sum(r["episodes_to_3pct"] is not None for r in rs), "runs": len(rs),
+                      "median_final_gap_pct": _median([r["gap_to_dp_pct"] for r in rs])}
+    ref = summary["ddpg_expert"]["median_episodes_to_3pct"]
+    print("\n| agent | runs within 3 % | median episodes to 5 % | to 3 % | median s to 3 % | median final gap % | "
+          "episodes to 3 % vs ddpg_expert |\n|---|---:|---:|---:|---:|---:|---:|")
+    for a, s in summary.items():
+        e3 = s["median_episodes_to_3pct"]
+        ratio = f"{e3 / ref:.1f}x" if e3 is not None and ref else "-"
+        print(f"| {a} | {s['reached_3pct']}/{s['runs']} | {_fmt(s['median_episodes_to_5pct'])} | {_fmt(e3)} | "
+              f"{_fmt(s['median_wall_s_to_3pct'], 0)} | {_fmt(s['median_final_gap_pct'], 2)} | {ratio} |")
+    return summary
 
 
 def bench_paper(cycle: str, out_root: Path) -> dict:
@@ -234,33 +263,19 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
     out_root = Path(tempfile.mkdtemp(prefix="hev-bench-train-")) if json_path is None else \
         Path(json_path).resolve().with_suffix("").with_name(Path(json_path).stem + "_runs")
     workers = 1 if quick else min(2, os.cpu_count() or 1)
-    conv = bench_convergence(cycle, quick, out_root, workers)
-    print(f"\nconvergence on {cycle} (experiment=demo; greedy actor after each round; "
-          f"{workers} run(s) at a time; seconds are training time):")
-    print("| agent | seed | episodes | train s | to 5 %: episodes | s | to 3 %: episodes | s | final gap % | "
-          "final SoC | load |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for r in conv:
-        print(f"| {r['agent']} | {r['seed']} | {r['episodes']} | {r['train_wall_s']:.0f} | "
-              f"{_fmt(r['episodes_to_5pct'])} | {_fmt(r['wall_s_to_5pct'], 0)} | {_fmt(r['episodes_to_3pct'])} | "
-              f"{_fmt(r['wall_s_to_3pct'], 0)} | {r['gap_to_dp_pct']:.2f} | {r['soc_final']:.3f} | "
-              f"{r['load_at_end']:.1f} |")
-    summary = {}
-    for a in AGENTS:
-        rs = [r for r in conv if r["agent"] == a]
-        summary[a] = {"median_episodes_to_5pct": _median([r["episodes_to_5pct"] for r in rs]),
-                      "median_episodes_to_3pct": _median([r["episodes_to_3pct"] for r in rs]),
-                      "reached_3pct": sum(r["episodes_to_3pct"] is not None for r in rs), "runs": len(rs),
-                      "median_final_gap_pct": _median([r["gap_to_dp_pct"] for r in rs])}
-    ref = summary["ddpg_expert"]["median_episodes_to_5pct"]
-    print("\n| agent | runs within 3 % | median episodes to 5 % | to 3 % | median final gap % | "
-          "episodes to 5 % vs ddpg_expert |\n|---|---:|---:|---:|---:|---:|")
-    for a, s in summary.items():
-        e5 = s["median_episodes_to_5pct"]
-        ratio = f"{e5 / ref:.1f}x" if e5 is not None and ref else "-"
-        print(f"| {a} | {s['reached_3pct']}/{s['runs']} | {_fmt(e5)} | {_fmt(s['median_episodes_to_3pct'])} | "
-              f"{_fmt(s['median_final_gap_pct'], 2)} | {ratio} |")
+    seeds = (0,) if quick else (0, 1, 2)
+    conv = bench_convergence(cycle, seeds, ["train.episodes=24" if quick else "train.episodes=96"],
+                             out_root / "rounds8", workers)
+    summary = _print_convergence(
+        f"convergence on {cycle} (experiment=demo, {conv[0]['episodes']} episodes, rounds of 8 envs: the greedy actor "
+        f"after every 8 episodes; {workers} run(s) at a time; seconds are training time):", conv)
+    early = bench_convergence(cycle, seeds, ["train.episodes=8" if quick else "train.episodes=16", "train.num_envs=1",
+                                             "train.eval_every=1"],
+                              out_root / "envs1", workers)
+    early_summary = _print_convergence(
+        f"early convergence on {cycle} (one env: the greedy actor after every episode):", early)
     result = {"machine": machine, "command": command, "cycle": cycle, "env": env_rows, "updates": upd_rows,
-              "convergence": conv, "convergence_summary": summary}
+              "convergence": conv, "convergence_summary": summary, "early": early, "early_summary": early_summary}
     if not quick:
         paper = bench_paper(cycle, out_root)
         result["paper_1000"] = paper

@@ -101,6 +101,8 @@ class TrainLoopConfig:
     num_envs: int = 8  # episodes stepped at once by the vectorised core
     max_wall_s: float | None = None  # stop after S s (at an episode boundary), checkpoint, resumable
     checkpoint_every: int = 50  # episodes
+    # training episodes start at SoC_0 + U(-spread, spread) (0: all at SoC_0; evaluation always at SoC_0)
+    soc_initial_spread: float = 0.1
     eval_every: int = 1  # greedy evaluation of the actor on the training cycles every N episodes
     log_every: int = 10  # MLflow flush every N episodes (metrics keep step = episode)
     threads: int = 1  # torch CPU threads

@@ -208,9 +208,10 @@ class VecEnv:
         self.dead_end = np.zeros(b, np.bool_)
         self._obs = np.zeros((b, spec.dim))
 
-    def reset(self, cycles: np.ndarray) -> np.ndarray:
+    def reset(self, cycles: np.ndarray, soc_initial: np.ndarray | None = None) -> np.ndarray:
         """Start one episode per env on the given cycle indices (len(cycles) <= num_envs envs run;
-        the others stay inactive). Returns the observations [B, dim]."""
+        the others stay inactive), from `problem.soc_initial` or the given SoCs. Returns the
+        observations [B, dim]."""
         cycles = np.asarray(cycles, np.int64)
         if len(cycles) > self.num_envs or np.any(cycles < 0) or np.any(cycles >= self.data.n_cycles):
             raise HevError("train: bad cycle assignment for the vectorised env")
@@ -218,6 +219,8 @@ class VecEnv:
         self.cyc[: len(cycles)] = cycles
         self.k[:] = 0
         self.soc[:] = float(self.problem.soc_initial)
+        if soc_initial is not None:
+            self.soc[: len(cycles)] = soc_initial
         self.active[:] = False
         self.active[: len(cycles)] = True
         self.done[:] = ~self.active
