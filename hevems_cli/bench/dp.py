@@ -31,6 +31,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from hevems_cli.bench import cpu_name
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.cycles import Cycle
@@ -43,13 +44,8 @@ DEFAULT = DPGridConfig(progress=False, cache=False)
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return (f"{cpu}, {os.cpu_count()} CPUs, numba {numba.__version__} ({numba.get_num_threads()} threads, "
+    cpu = cpu_name()
+    return (f"{cpu}, numba {numba.__version__} ({numba.get_num_threads()} threads, "
             f"{numba.threading_layer()} layer), numpy {np.__version__}, Python {platform.python_version()}")
 
 

@@ -30,17 +30,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hevems_cli.bench import cpu_name
+
 TARGET_US = 100.0
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return (f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}, torch {torch.__version__}, "
+    cpu = cpu_name()
+    return (f"{cpu}, Python {platform.python_version()}, torch {torch.__version__}, "
             f"torch threads {torch.get_num_threads()}")
 
 

@@ -30,22 +30,19 @@ import tempfile
 import time
 from pathlib import Path
 
+from hevems_cli.bench import cpu_name
+
 ROWS_FULL = 8 * 3600 * 10
 ROWS_QUICK = 3600 * 10
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    cpu = cpu_name()
     import fastexcel
     import openpyxl
     import pandas
 
-    return (f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}, pandas {pandas.__version__}, "
+    return (f"{cpu}, Python {platform.python_version()}, pandas {pandas.__version__}, "
             f"openpyxl {openpyxl.__version__}, fastexcel {fastexcel.__version__}")
 
 

@@ -35,20 +35,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hevems_cli.bench import cpu_name
 from hevems_cli.io import write_json_atomic
 
 AGENTS = ("ddpg_expert", "ddpg", "dql")
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    cpu = cpu_name()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (f"{cpu}, {os.cpu_count()} CPUs (load {load:.1f} at start), torch {torch.__version__} "
+    return (f"{cpu} (load {load:.1f} at start), torch {torch.__version__} "
             f"({torch.get_num_threads()} thread), numpy {np.__version__}, Python {platform.python_version()}")
 
 
