@@ -13,7 +13,11 @@ from pathlib import Path
 import pandas as pd
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
+def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
+    """Call `write(tmp)` on a temporary file beside `path`, then rename it over `path`.
+
+    The one way this project writes an output file: a reader never sees a half-written file, and
+    a failed write leaves the old file (or none) in place."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -41,7 +45,7 @@ def _clean(obj):
 
 
 def write_json_atomic(path: Path, obj) -> Path:
-    return _atomic(path, lambda p: p.write_text(json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n"))
+    return atomic_write(path, lambda p: p.write_text(json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n"))
 
 
 def write_parquet_atomic(df: pd.DataFrame, path: Path, metadata: dict | None = None, **options) -> Path:
@@ -56,7 +60,7 @@ def write_parquet_atomic(df: pd.DataFrame, path: Path, metadata: dict | None = N
         meta = dict(table.schema.metadata or {})
         meta.update({str(k).encode(): str(v).encode() for k, v in metadata.items()})
         table = table.replace_schema_metadata(meta)
-    return _atomic(path, lambda p: pq.write_table(table, p, **options))
+    return atomic_write(path, lambda p: pq.write_table(table, p, **options))
 
 
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:

@@ -22,6 +22,8 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from hevems_cli.errors import HevError
+
 log = logging.getLogger(__name__)
 PARENT_FILE = ".mlflow_parent_run"
 
@@ -35,11 +37,43 @@ def tracking_uri(explicit: str | None = None) -> str:
     return f"sqlite:///{Path.cwd() / 'mlflow.db'}"
 
 
-def _client(uri: str):
+def client(uri: str | None = None):
+    """The one place an MLflow client is made (on `uri`, else the default store)."""
     # mlflow is slow to import (~2 s); only stages that track pay for it
     from mlflow.tracking import MlflowClient
 
-    return MlflowClient(tracking_uri=uri)
+    return MlflowClient(tracking_uri=tracking_uri(uri))
+
+
+def resolve_run(ref: str | Path, artifact_path: str, uri: str | None = None) -> Path:
+    """A run's file or folder `artifact_path` as a local path, from a reference that is either
+    a local folder (the run's output dir, or the artifact itself) or an MLflow run id.
+
+    For a run id: the run's output dir when it is still on this machine (tag `hev.output_dir`),
+    else the artifact downloaded from the store. Raises `HevError` in one line otherwise."""
+    p = Path(ref).expanduser()
+    if p.exists():
+        if (p / artifact_path).exists():
+            return p / artifact_path
+        if p.name == Path(artifact_path).name:
+            return p
+        raise HevError(f"{ref}: no {artifact_path} in that folder")
+    store = tracking_uri(uri)
+    c = client(store)
+    try:
+        run = c.get_run(str(ref))
+    except Exception as exc:  # mlflow raises its own exception types for unknown ids
+        raise HevError(f"{ref}: neither a local folder nor a run id in the tracking store {store}") from exc
+    out = run.data.tags.get("hev.output_dir")
+    if out and (Path(out) / artifact_path).exists():
+        return Path(out) / artifact_path
+    import mlflow.artifacts
+
+    try:
+        return Path(mlflow.artifacts.download_artifacts(run_id=str(ref), artifact_path=artifact_path,
+                                                        tracking_uri=store))
+    except Exception as exc:  # missing artifact of a failed or foreign run
+        raise HevError(f"run {ref}: has no artifact {artifact_path}") from exc
 
 
 def experiment_id(client, name: str) -> str:
@@ -158,17 +192,17 @@ def stage_run(stage: str, cfg, out_dir: Path, sweep_dir: Path | None = None, tag
     if not tcfg.enabled:
         yield StageRun()
         return
-    client = _client(tracking_uri(tcfg.uri))
+    mc = client(tcfg.uri)
     exp_name = f"{tcfg.experiment_prefix}-{stage}"
-    exp_id = experiment_id(client, exp_name)
+    exp_id = experiment_id(mc, exp_name)
     run_tags = {"hev.stage": stage, "hev.output_dir": str(Path(out_dir).resolve())}
     parent = _read_parent(sweep_dir) if sweep_dir is not None else None
     if parent:
         run_tags["mlflow.parentRunId"] = parent
     run_tags.update(dict(tcfg.tags or {}))
     run_tags.update(tags or {})
-    run = client.create_run(exp_id, tags=run_tags, run_name=tcfg.run_name or f"{stage}-{Path(out_dir).name}")
-    sr = StageRun(client, run.info.run_id, exp_name)
+    run = mc.create_run(exp_id, tags=run_tags, run_name=tcfg.run_name or f"{stage}-{Path(out_dir).name}")
+    sr = StageRun(mc, run.info.run_id, exp_name)
     sr.log_params(flatten(cfg))
     try:
         yield sr
@@ -196,10 +230,10 @@ class MultirunParentCallback(Callback):
             return
         sweep_dir = Path(config.hydra.sweep.dir)
         sweep_dir.mkdir(parents=True, exist_ok=True)
-        client = _client(tracking_uri(tcfg.uri))
-        exp_id = experiment_id(client, f"{tcfg.experiment_prefix}-{stage}")
+        mc = client(tcfg.uri)
+        exp_id = experiment_id(mc, f"{tcfg.experiment_prefix}-{stage}")
         overrides = " ".join(config.hydra.overrides.task)
-        run = client.create_run(
+        run = mc.create_run(
             exp_id,
             tags={"hev.stage": stage, "hev.sweep_dir": str(sweep_dir.resolve()), "hev.sweep": overrides},
             run_name=f"{stage}-sweep-{sweep_dir.name}",
@@ -214,11 +248,11 @@ class MultirunParentCallback(Callback):
         parent = _read_parent(Path(config.hydra.sweep.dir))
         if not parent:
             return
-        client = _client(tracking_uri(tcfg.uri))
-        children = client.search_runs(
-            [client.get_run(parent).info.experiment_id],
+        mc = client(tcfg.uri)
+        children = mc.search_runs(
+            [mc.get_run(parent).info.experiment_id],
             filter_string=f"tags.mlflow.parentRunId = '{parent}'",
         )
         failed = [r for r in children if r.info.status != "FINISHED"]
-        client.set_terminated(parent, "FAILED" if failed else "FINISHED")
+        mc.set_terminated(parent, "FAILED" if failed else "FINISHED")
         print(f"hev sweep: {len(children) - len(failed)} of {len(children)} jobs finished; parent run {parent}")

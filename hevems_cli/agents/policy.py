@@ -18,7 +18,8 @@ import torch
 
 from hevems_cli.env.core import ObsSpec, TrainingSet, observe_batch
 from hevems_cli.errors import HevError
-from hevems_cli.io import _atomic, write_json_atomic
+from hevems_cli.io import atomic_write, write_json_atomic
+from hevems_cli.tracking import resolve_run
 
 POLICY_FORMAT = 1
 
@@ -26,7 +27,7 @@ POLICY_FORMAT = 1
 def save_policy(policy_dir: Path, agent, agent_name: str, hidden: list[int], spec: ObsSpec, config: dict) -> Path:
     policy_dir = Path(policy_dir)
     net = agent.policy_network()
-    _atomic(policy_dir / "actor.pt", lambda p: torch.save(net.state_dict(), p))
+    atomic_write(policy_dir / "actor.pt", lambda p: torch.save(net.state_dict(), p))
     meta = {"format": POLICY_FORMAT, "agent": agent_name, "hidden": list(hidden), "obs_dim": spec.dim,
             "observation": spec.to_dict(), **agent.policy_meta(), "config": config}
     write_json_atomic(policy_dir / "policy.json", meta)
@@ -91,31 +92,9 @@ def _build_net(meta: dict) -> torch.nn.Module:
 
 def _policy_dir(ref: str, tracking_uri: str | None) -> Path:
     p = Path(ref).expanduser()
-    for cand in (p, p / "policy"):
-        if (cand / "policy.json").exists():
-            return cand
-    if p.exists():
-        raise HevError(f"{ref}: no policy.json here or in {p / 'policy'} (is it a train output dir?)")
-    from mlflow.tracking import MlflowClient
-
-    from hevems_cli.tracking import tracking_uri as default_uri
-
-    uri = default_uri(tracking_uri)
-    client = MlflowClient(tracking_uri=uri)
-    try:
-        run = client.get_run(ref)
-    except Exception as exc:  # mlflow raises its own exception types for unknown ids
-        raise HevError(f"{ref}: neither a policy directory nor a run id in the tracking store {uri}") from exc
-    out = run.data.tags.get("hev.output_dir")
-    if out and (Path(out) / "policy" / "policy.json").exists():
-        return Path(out) / "policy"
-    import mlflow.artifacts
-
-    try:
-        local = mlflow.artifacts.download_artifacts(run_id=ref, artifact_path="policy", tracking_uri=uri)
-    except Exception as exc:
-        raise HevError(f"run {ref}: has no 'policy' artifact (not a finished train run?)") from exc
-    return Path(local)
+    if (p / "policy.json").exists():
+        return p
+    return resolve_run(ref, "policy", tracking_uri)
 
 
 def load_policy(run_id_or_dir: str | Path, tracking_uri: str | None = None) -> Policy:

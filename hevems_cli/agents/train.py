@@ -31,9 +31,10 @@ from hevems_cli.agents.policy import Policy, save_policy
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.env.core import VecEnv, obs_spec, run_open_loop
 from hevems_cli.errors import HevError
-from hevems_cli.io import _atomic, write_parquet_atomic
+from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.model.api import rollout, trajectory_figures
 from hevems_cli.model.powertrain import engine_operating_point
+from hevems_cli.tracking import resolve_run
 
 AGENTS = {"ddpg": (DDPG, False), "ddpg_expert": (DDPG, True), "dql": (DQL, False)}
 CHECKPOINT = "checkpoints/last.pt"
@@ -142,7 +143,7 @@ def _save_checkpoint(path: Path, agent, buf, rng, state: LoopState, cfg_d: dict,
     ckpt = {"format": CHECKPOINT_FORMAT, "config": cfg_d, "agent": agent.state_dict(), "replay": buf.state_dict(),
             "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "loop": asdict(state),
             "mlflow_run_id": run_id}
-    _atomic(path, lambda p: torch.save(ckpt, p))
+    atomic_write(path, lambda p: torch.save(ckpt, p))
 
 
 def checkpoint_path(ref: str) -> Path:
@@ -150,30 +151,7 @@ def checkpoint_path(ref: str) -> Path:
     p = Path(ref).expanduser()
     if p.is_file():
         return p
-    if (p / CHECKPOINT).exists():
-        return p / CHECKPOINT
-    if p.exists():
-        raise HevError(f"resume={ref}: no {CHECKPOINT} in that directory")
-    from mlflow.tracking import MlflowClient
-
-    from hevems_cli.tracking import tracking_uri
-
-    uri = tracking_uri()
-    client = MlflowClient(tracking_uri=uri)
-    try:
-        run = client.get_run(ref)
-    except Exception as exc:  # mlflow's own exception types for unknown ids
-        raise HevError(f"resume={ref}: neither a train output dir nor a run id in {uri}") from exc
-    out = run.data.tags.get("hev.output_dir")
-    if out and (Path(out) / CHECKPOINT).exists():
-        return Path(out) / CHECKPOINT
-    import mlflow.artifacts
-
-    try:
-        local = mlflow.artifacts.download_artifacts(run_id=ref, artifact_path=CHECKPOINT, tracking_uri=uri)
-    except Exception as exc:
-        raise HevError(f"resume={ref}: run has no checkpoint (artifact {CHECKPOINT})") from exc
-    return Path(local)
+    return resolve_run(ref, CHECKPOINT)
 
 
 def _load_checkpoint(ref: str, cfg_d: dict) -> dict:
@@ -491,7 +469,7 @@ def _finish(cfg, td: TrainingData, agent, spec, state: LoopState, out_dir, run, 
         cfg_d = config_dict(cfg)
         pdir = save_policy(out_dir / "policy", agent, a.name, list(a.hidden), spec, cfg_d)
         curve = pd.DataFrame(state.curve)
-        _atomic(out_dir / "learning_curve.csv", lambda q: curve.to_csv(q, index=False))
+        atomic_write(out_dir / "learning_curve.csv", lambda q: curve.to_csv(q, index=False))
         files = [out_dir / "learning_curve.csv"]
         for name, traj in trajectories.items():
             files.append(write_parquet_atomic(traj, out_dir / f"trajectory_{name}.parquet",

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from hevems_cli.io import _atomic
+from hevems_cli.io import atomic_write
 
 FIGURE_CAPTIONS = {
     "soc": "SoC trajectories of all methods (seed Fig. 7/9).",
@@ -192,4 +192,4 @@ def markdown(summary: dict, folder: Path) -> str:
 
 def write_report(summary: dict, folder: Path) -> Path:
     text = markdown(summary, folder)
-    return _atomic(Path(folder) / "report.md", lambda p: p.write_text(text))
+    return atomic_write(Path(folder) / "report.md", lambda p: p.write_text(text))
