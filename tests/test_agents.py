@@ -10,6 +10,7 @@ from numba import njit
 from hevems_cli.agents import load_policy
 from hevems_cli.agents.data import CycleRef, TrainingData
 from hevems_cli.agents.train import train
+from hevems_cli.configs import compose_typed
 from hevems_cli.configs.common import ProblemConfig, TrackingConfig, VehicleConfig
 from hevems_cli.configs.train import AgentConfig, EnvConfig, TrainConfig, TrainLoopConfig
 from hevems_cli.cycles import Cycle
@@ -125,15 +126,7 @@ def test_ddpg_approaches_the_optimum_of_a_fine_grid(tiny, tmp_path):
 
 
 def _compose(overrides: list[str]) -> TrainConfig:
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    from hevems_cli.configs import register_configs
-    from hevems_cli.paths import CONF_DIR
-
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return OmegaConf.to_object(compose("train", overrides=overrides))
+    return compose_typed("train", overrides)
 
 
 def test_ddpg_expert_with_full_epsilon_reproduces_the_dp_fuel(workdir):

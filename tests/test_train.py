@@ -18,6 +18,7 @@ from hevems_cli.agents import load_policy
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.agents.train import TrainingDivergedError, train
 from hevems_cli.cli import app
+from hevems_cli.configs import compose_typed
 from hevems_cli.cycles import Cycle
 from hevems_cli.env.core import VecEnv
 from hevems_cli.errors import HevError
@@ -42,15 +43,7 @@ def small(workdir) -> list[str]:
 
 
 def _compose(overrides: list[str]):
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    from hevems_cli.configs import register_configs
-    from hevems_cli.paths import CONF_DIR
-
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return OmegaConf.to_object(compose("train", overrides=overrides))
+    return compose_typed("train", overrides)
 
 
 def _weights(out_dir: Path) -> dict:

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from hevems_cli.bench import cpu_name
+from hevems_cli.configs import compose_typed
 from hevems_cli.io import write_json_atomic
 
 AGENTS = ("ddpg_expert", "ddpg", "dql")
@@ -49,15 +50,7 @@ def _machine() -> str:
 
 
 def _compose(overrides: list[str]):
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    from hevems_cli.configs import register_configs
-    from hevems_cli.paths import CONF_DIR
-
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return OmegaConf.to_object(compose("train", overrides=overrides))
+    return compose_typed("train", overrides)
 
 
 def _training_cycle() -> str:

@@ -21,3 +21,16 @@ def register_configs() -> None:
         module = importlib.import_module(f"hevems_cli.configs.{stage}")
         cs.store(group="schema", name=stage, node=module.SCHEMA)
     _registered = True
+
+
+def compose_typed(stage: str, overrides: list[str] | None = None):
+    """The typed config of `stage` with `overrides`, composed outside `hev` (tests, benchmarks,
+    notebooks): the same YAML and schemas as the CLI."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from hevems_cli.paths import CONF_DIR
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=stage):
+        return OmegaConf.to_object(compose(stage, overrides=list(overrides or [])))
