@@ -33,7 +33,7 @@ from hevems_cli.env.core import VecEnv, obs_spec, run_open_loop
 from hevems_cli.errors import HevError
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.model.api import rollout, trajectory_figures
-from hevems_cli.model.powertrain import engine_operating_point
+from hevems_cli.model.equivalence import engine_g_per_soc
 from hevems_cli.tracking import resolve_run
 
 AGENTS = {"ddpg": (DDPG, False), "ddpg_expert": (DDPG, True), "dql": (DQL, False)}
@@ -216,16 +216,6 @@ def shaping_g_per_soc(cfg, td: TrainingData) -> np.ndarray:
     if e.shaping_value == "dp":
         return e.shaping_scale * np.array([r.g_per_soc_dp() for r in td.refs])
     raise HevError(f"env.shaping_value: '{e.shaping_value}' is not one of engine, dp, equivalence")
-
-
-def engine_g_per_soc(pt) -> float:
-    """Fuel (g) worth one unit of SoC at the engine's best efficiency: Q * V_oc / (eta_max * LHV),
-    eta_max from the lowest BSFC on the optimal operating line (vehicle data only, no DP)."""
-    pe = np.arange(1000.0, pt.pe_max_w + 1.0, 100.0)
-    bsfc_gpkwh = min(engine_operating_point(pt, p)[2] * 3.6e6 / p for p in pe)
-    eta = 3.6e6 / (bsfc_gpkwh * pt.fuel_lhv_jpg)
-    voc = float(np.mean(pt.bt_voc_v)) if pt.battery_table else pt.voc_v
-    return float(pt.q_as * voc / (eta * pt.fuel_lhv_jpg))
 
 
 def shaped_reward(mode: str, reward, lam, soc, soc_next, done, gamma: float, soc_ref: float):
