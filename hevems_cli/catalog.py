@@ -1,23 +1,109 @@
-"""The catalog of ingested trips (written by `hev ingest`): load a trip as a `Cycle`, list trips.
+"""The catalog folder of ingested trips: its on-disk layout (the one definition), and its readers.
 
-Layout of a catalog folder: `catalog.parquet` (one row per trip), `trips/<trip_id>.parquet`
-(time_s, speed_mps, accel_mps2, distance_m and whatever optional channels the log had, e.g.
-p_engine_w; provenance in the file's key-value metadata). A relative `catalog_dir` is looked up
-in the working directory, else in the repository, so the shipped `data/catalog` works anywhere.
+Layout of a catalog folder (written by `hev ingest`, hevems_cli/ingest/store.py):
+
+- `catalog.parquet`: one row per trip, the columns of `CATALOG_COLUMNS`;
+- `trips/<trip_id>.parquet`: time_s, speed_mps, accel_mps2, distance_m and whatever optional
+  channels the log had (e.g. p_engine_w); the trip's catalog row (all but `file`) and its
+  provenance in the file's key-value metadata, so the catalog can be rebuilt from the trips;
+- `manifest.json` (source file -> sha256, settings hash, status, trips), `quarantine.json`
+  (rejected files and why), `.ingest.lock` (held by a running ingest).
+
+A trip id is a name inside the catalog, never a path. A relative `catalog_dir` is looked up in the
+working directory, else in the repository, so the shipped `data/catalog` works anywhere. Loading a
+trip as a `Cycle` is `hevems_cli.cycles.load_trip` (cycles depends on this module, not the reverse).
 """
 
 from __future__ import annotations
 
 import difflib
+import re
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet as pq
+from omegaconf import OmegaConf
 
-from hevems_cli.cycles import Cycle
 from hevems_cli.errors import InputError
 from hevems_cli.paths import CONF_DIR, resolve_input
 
 CATALOG = "catalog.parquet"
+MANIFEST = "manifest.json"
+QUARANTINE = "quarantine.json"
+TRIPS_DIR = "trips"
+LOCK = ".ingest.lock"
+TRIP_SUFFIX = ".parquet"
+
+# the columns of catalog.parquet, in order, with the type each has (how a rebuild parses the
+# trip files' text metadata back)
+CATALOG_COLUMNS: dict[str, type] = {
+    "trip_id": str, "source": str, "vehicle_id": str, "start_time": str,
+    "duration_s": float, "distance_km": float, "samples": int, "max_speed_kmh": float,
+    "mean_speed_kmh": float, "idle_fraction": float, "sample_rate_hz": float, "resample_dt_s": float,
+    "repairs": int, "repaired_s": float, "max_gap_s": float, "channel_repairs": int,
+    "channel_gaps_s": float, "start_reason": str, "end_reason": str, "channels": str, "rows_in": int,
+    "source_file": str, "source_sha256": str, "config_sha256": str, "content_sha256": str, "file": str,
+}
+# letters, digits, '_', '-', '.' and '~', not starting with '.': a file name, never a path
+_TRIP_ID = re.compile(r"[A-Za-z0-9_~-][A-Za-z0-9_.~-]*")
+
+
+def check_trip_id(trip_id: str, what: str = "cycle.trip_id") -> str:
+    """The id itself when it is a plain name inside the catalog; a one-line error otherwise."""
+    tid = str(trip_id)
+    if not _TRIP_ID.fullmatch(tid) or ".." in tid:
+        raise InputError(f"{what}: {tid!r} is not a trip id (a name inside the catalog: letters, digits, "
+                         f"'_', '-', '.', '~'; not a path)")
+    return tid
+
+
+def trip_relpath(trip_id: str) -> str:
+    """Where a trip lives inside a catalog folder (the catalog's `file` column)."""
+    return f"{TRIPS_DIR}/{check_trip_id(trip_id)}{TRIP_SUFFIX}"
+
+
+def trip_path(root: Path, trip_id: str) -> Path:
+    return Path(root) / trip_relpath(trip_id)
+
+
+def catalog_frame(rows: list[dict]) -> pd.DataFrame:
+    """catalog.parquet's table from catalog rows (exactly the columns of CATALOG_COLUMNS)."""
+    for r in rows:
+        if set(r) != set(CATALOG_COLUMNS):
+            raise ValueError(f"catalog row columns {sorted(set(r) ^ set(CATALOG_COLUMNS))} differ from the layout")
+    return pd.DataFrame(rows, columns=list(CATALOG_COLUMNS))
+
+
+def read_metadata(path: Path) -> dict:
+    """A trip file's key-value metadata (its catalog row and provenance), as text."""
+    try:
+        raw = pq.read_schema(path).metadata or {}
+    except Exception as exc:  # any Parquet failure is a bad file, reported in one line
+        raise InputError(f"{path}: corrupt trip file ({type(exc).__name__}: {str(exc)[:120]})") from exc
+    return {k.decode(): v.decode() for k, v in raw.items() if not k.startswith(b"pandas")}
+
+
+def row_from_metadata(path: Path) -> dict:
+    """The catalog row a trip file carries (for a rebuild); a one-line error when it lacks one."""
+    meta = read_metadata(path)
+    missing = [c for c in CATALOG_COLUMNS if c != "file" and c not in meta]
+    if missing:
+        raise InputError(f"{path}: trip metadata lacks {missing[:4]}: not written by `hev ingest`")
+    if meta["trip_id"] != path.stem:
+        raise InputError(f"{path}: metadata names trip {meta['trip_id']!r}, not {path.stem!r}")
+    row = {c: CATALOG_COLUMNS[c](float(meta[c])) if CATALOG_COLUMNS[c] is int else CATALOG_COLUMNS[c](meta[c])
+           for c in CATALOG_COLUMNS if c != "file"}
+    row["file"] = trip_relpath(path.stem)
+    return row
+
+
+def read_catalog_file(path: Path) -> pd.DataFrame:
+    """catalog.parquet itself; a corrupt one is a one-line error that says how to rebuild it."""
+    try:
+        return pd.read_parquet(path)
+    except Exception as exc:
+        raise InputError(f"{path}: corrupt catalog ({type(exc).__name__}: {str(exc)[:100]}); rebuild it from "
+                         f"the trip files: hev ingest output={path.parent} ingest.rebuild_catalog=true") from exc
 
 
 def _root(catalog_dir: str | Path) -> Path:
@@ -28,65 +114,47 @@ def _root(catalog_dir: str | Path) -> Path:
 
 
 def read_catalog(catalog_dir: str | Path) -> pd.DataFrame:
-    return pd.read_parquet(_root(catalog_dir) / CATALOG)
+    return read_catalog_file(_root(catalog_dir) / CATALOG)
 
 
-def _trip_path(catalog_dir: str | Path, trip_id: str) -> Path:
+def find_trip(catalog_dir: str | Path, trip_id: str) -> Path:
+    """The file of trip `trip_id` in the catalog; unknown ids get the nearest names as a hint."""
+    tid = check_trip_id(trip_id)
     root = _root(catalog_dir)
-    path = root / "trips" / f"{trip_id}.parquet"
+    path = trip_path(root, tid)
     if not path.exists():
-        ids = read_catalog(catalog_dir)["trip_id"].astype(str).tolist() if (root / CATALOG).exists() else []
-        near = difflib.get_close_matches(str(trip_id), ids, n=3, cutoff=0.6)
+        ids = read_catalog_file(root / CATALOG)["trip_id"].astype(str).tolist()
+        near = difflib.get_close_matches(tid, ids, n=3, cutoff=0.6)
         hint = f"; did you mean {', '.join(near)}?" if near else f" ({len(ids)} trips; `hev cycles` lists them)"
-        raise InputError(f"cycle.trip_id: '{trip_id}' is not a trip in {root}{hint}")
+        raise InputError(f"cycle.trip_id: '{tid}' is not a trip in {root}{hint}")
     return path
 
 
-def _metadata(path: Path) -> dict:
-    import pyarrow.parquet as pq
-
-    raw = pq.read_schema(path).metadata or {}
-    return {k.decode(): v.decode() for k, v in raw.items() if not k.startswith(b"pandas")}
+def read_trip_file(path: Path, columns: list[str] | None = None) -> pd.DataFrame:
+    """A trip file's table; a corrupt file is a one-line error naming it."""
+    try:
+        return pd.read_parquet(path, columns=columns)
+    except Exception as exc:
+        raise InputError(f"{path}: corrupt trip file ({type(exc).__name__}: {str(exc)[:120]}); re-run "
+                         f"`hev ingest` on its source to rewrite it") from exc
 
 
 def load_trip_frame(catalog_dir: str | Path, trip_id: str) -> pd.DataFrame:
     """Every column of a trip at 1 s, e.g. the logged `p_engine_w` that `expert=logged` uses."""
-    path = _trip_path(catalog_dir, trip_id)
-    df = pd.read_parquet(path)
-    df.attrs.update(_metadata(path))
+    path = find_trip(catalog_dir, trip_id)
+    df = read_trip_file(path)
+    df.attrs.update(read_metadata(path))
     return df
-
-
-def load_trip(catalog_dir: str | Path, trip_id: str) -> Cycle:
-    """An ingested trip as a Cycle; `metadata` holds the trip's provenance and figures."""
-    path = _trip_path(catalog_dir, str(trip_id))
-    df = pd.read_parquet(path, columns=["time_s", "speed_mps"])
-    meta = _metadata(path)
-    meta["catalog_dir"] = str(path.parent.parent)
-    return Cycle(str(trip_id), df["time_s"].to_numpy(float), df["speed_mps"].to_numpy(float),
-                 source=str(path), metadata=meta)
 
 
 def named_trips() -> dict[str, dict]:
     """conf/cycle/*.yaml entries that name a catalog trip (cycle1, cycle2): name -> their fields."""
-    from omegaconf import OmegaConf
-
     out = {}
     for f in sorted((CONF_DIR / "cycle").glob("*.yaml")):
         node = OmegaConf.to_container(OmegaConf.load(f))
         if isinstance(node, dict) and node.get("kind") == "catalog" and node.get("trip_id"):
             out[f.stem] = node
     return out
-
-
-def resolve_named_trip(name: str, catalog_dir: str | Path = "data/catalog") -> Cycle:
-    """`cycle1`/`cycle2` (conf/cycle/NAME.yaml) or a trip id, loaded from `catalog_dir`."""
-    named = named_trips()
-    if name in named:
-        cyc = load_trip(catalog_dir, named[name]["trip_id"])
-        cyc.name = name
-        return cyc
-    return load_trip(catalog_dir, name)
 
 
 def list_trips(catalog_dir: str | Path = "data/catalog") -> list[dict]:

@@ -76,18 +76,13 @@ def cycles_list(ctx: typer.Context,
 
 @cycles_app.command("show")
 def cycles_show(name: str, catalog_dir: str = typer.Option("data/catalog")) -> None:
-    """Figures and provenance of one cycle (standard name, named trip or trip id)."""
-    from hevems_cli.cycles import Cycle, standard_names
+    """Figures and provenance of one cycle (standard name, named trip, trip id or file)."""
+    from hevems_cli.cycles import resolve_cycle
     from hevems_cli.errors import HevError
 
     try:
-        if name in standard_names():
-            cyc = Cycle.standard(name)
-        else:
-            from hevems_cli.catalog import resolve_named_trip
-
-            cyc = resolve_named_trip(name, catalog_dir)
-    except (HevError, ImportError) as exc:
+        cyc = resolve_cycle(name, catalog_dir)
+    except HevError as exc:
         print(f"hev cycles: error: {exc}", file=sys.stderr)
         raise typer.Exit(2) from exc
     info = cyc.info()

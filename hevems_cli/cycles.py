@@ -1,4 +1,6 @@
-"""Drive cycles: a `Cycle` type (units in every field) and the shipped standard cycles."""
+"""Drive cycles: a `Cycle` type (units in every field), the shipped standard cycles, and the one
+resolver of "a cycle by name" (`resolve_cycle`) that every command and stage uses.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from hevems_cli import catalog
 from hevems_cli.errors import InputError
 from hevems_cli.paths import DATA_DIR, resolve_input
 
@@ -100,10 +103,7 @@ class Cycle:
         if not p.exists():
             raise InputError(f"{path}: no such cycle file")
         try:
-            if p.suffix == ".parquet":
-                df = pd.read_parquet(p)
-            else:
-                df = pd.read_csv(p, comment="#")
+            df = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p, comment="#")
         except Exception as exc:  # any reader failure is a bad file, reported in one line
             raise InputError(f"{p}: cannot read as a cycle ({type(exc).__name__}: {exc})") from exc
         if "time_s" not in df.columns:
@@ -116,12 +116,7 @@ class Cycle:
             v = df["speed_mph"].to_numpy(float) * MPH
         else:
             raise InputError(f"{p}: missing a speed column (speed_mps, speed_kmh or speed_mph)")
-        meta = {}
-        if p.suffix == ".parquet":
-            import pyarrow.parquet as pq
-
-            raw = pq.read_schema(p).metadata or {}
-            meta = {k.decode(): v.decode() for k, v in raw.items() if not k.startswith(b"pandas")}
+        meta = catalog.read_metadata(p) if p.suffix == ".parquet" else {}
         return cls(name or p.stem, df["time_s"].to_numpy(float), v, source=str(p), metadata=meta)
 
     @classmethod
@@ -136,6 +131,49 @@ def standard_names() -> list[str]:
     return sorted(p.stem for p in STANDARD_DIR.glob("*.csv"))
 
 
+def load_trip(catalog_dir: str | Path, trip_id: str) -> Cycle:
+    """An ingested trip as a Cycle; `metadata` holds the trip's provenance and figures."""
+    path = catalog.find_trip(catalog_dir, trip_id)
+    df = catalog.read_trip_file(path, columns=["time_s", "speed_mps"])
+    meta = catalog.read_metadata(path)
+    meta["catalog_dir"] = str(path.parent.parent)
+    return Cycle(str(trip_id), df["time_s"].to_numpy(float), df["speed_mps"].to_numpy(float),
+                 source=str(path), metadata=meta)
+
+
+def _in_catalog(catalog_dir: str | Path, name: str) -> bool:
+    root = resolve_input(catalog_dir)
+    try:
+        return catalog.trip_path(root, name).exists()
+    except InputError:  # not a plain name: cannot be a trip id
+        return False
+
+
+def resolve_cycle(name_or_path: str, catalog_dir: str | Path = "data/catalog") -> Cycle:
+    """A cycle by name, tried in this order:
+
+    1. a shipped standard cycle (`udds`, `wltc_class3b`, ...);
+    2. a named trip (`conf/cycle/NAME.yaml` of kind catalog: `cycle1`, `cycle2`), from `catalog_dir`;
+    3. a trip id in `catalog_dir`;
+    4. a CSV/Parquet file (`Cycle.from_file`).
+    """
+    name = str(name_or_path)
+    if name in standard_names():
+        return Cycle.standard(name)
+    named = catalog.named_trips()
+    if name in named:
+        cyc = load_trip(catalog_dir, named[name]["trip_id"])
+        cyc.name = name
+        return cyc
+    if _in_catalog(catalog_dir, name):
+        return load_trip(catalog_dir, name)
+    if resolve_input(name).is_file():
+        return Cycle.from_file(name)
+    trips = f"a trip id in {catalog_dir}, " if (resolve_input(catalog_dir) / catalog.CATALOG).exists() else ""
+    raise InputError(f"cycle '{name}': not a standard cycle ({', '.join(standard_names())}), a named trip "
+                     f"({', '.join(named) or 'none'}), {trips}or a cycle file")
+
+
 def load_cycle(cfg) -> Cycle:
     """The cycle a `CycleConfig` names (standard, ingested catalog trip, or any file)."""
     kind = cfg.kind
@@ -146,8 +184,6 @@ def load_cycle(cfg) -> Cycle:
             raise InputError("cycle.path: required when cycle.kind=file")
         return Cycle.from_file(cfg.path, cfg.name)
     if kind == "catalog":
-        from hevems_cli.catalog import load_trip
-
         if not cfg.trip_id:
             raise InputError("cycle.trip_id: required when cycle.kind=catalog")
         cyc = load_trip(cfg.catalog_dir, cfg.trip_id)

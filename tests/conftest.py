@@ -28,9 +28,9 @@ def ingest_cmap_trip():
     from pathlib import Path
 
     from hevems_cli.cycles import Cycle
+    from hevems_cli.ingest.batch import load_source
     from hevems_cli.ingest.process import process_file
     from hevems_cli.paths import REPO_ROOT
-    from pipelines.ingest import load_source
 
     res = process_file(Path(REPO_ROOT / INGEST_BASE_FILE), load_source("cmap"), "fastexcel",
                        {"file": INGEST_BASE_FILE, "sha256": "-", "config_sha256": "-"})
@@ -44,6 +44,6 @@ def ingest_base_log(ingest_cmap_trip):
     """A clean synthetic 10 Hz CAN/GPS log (logger headers and units) following that trip."""
     import datetime as dt
 
-    from hevems_cli.ingest.generate import make_log
+    from hevems_cli.bench.synthetic_logs import make_log
 
     return make_log(ingest_cmap_trip, dt.datetime(2007, 4, 9, 18, 52, 16), seed=0)

@@ -155,7 +155,8 @@ def test_ddpg_expert_from_a_logged_engine_power_channel(workdir):
     training episode executes the log's per-step power (mean of the step's two samples)."""
     import pandas as pd
 
-    from hevems_cli.catalog import read_catalog, resolve_named_trip
+    from hevems_cli.catalog import read_catalog
+    from hevems_cli.cycles import resolve_cycle
     from hevems_cli.model.api import evaluate_actions
 
     cat = read_catalog("data/catalog")
@@ -165,7 +166,7 @@ def test_ddpg_expert_from_a_logged_engine_power_channel(workdir):
                     "agent.expert_noise_std=0.0", "train.soc_initial_spread=0", "tracking.enabled=false",
                     "train.plots=false"])
     train(cfg, workdir / "run")
-    cycle = resolve_named_trip(trip, "data/catalog")
+    cycle = resolve_cycle(trip, "data/catalog")
     p = pd.read_parquet(cycle.source)["p_engine_w"].to_numpy()
     pt = build_powertrain(cfg.vehicle)
     steps = prepare_steps(pt, cycle)

@@ -10,8 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hevems_cli.ingest.generate import BAD_KINDS, bad_log, write_csv, write_xlsx
-from pipelines.ingest import ingest_direct
+from hevems_cli.bench.synthetic_logs import BAD_KINDS, bad_log, write_csv, write_xlsx
+from hevems_cli.catalog import LOCK
+from hevems_cli.ingest.batch import ingest_direct
 
 DAY = "2007-04-09"
 REJECTED = {
@@ -167,7 +168,8 @@ def test_interrupted_write_leaves_no_partial_file(tmp_path, ingest_base_log, mon
     monkeypatch.setattr(pq, "write_table", dies_halfway)
     with pytest.raises(KeyboardInterrupt):
         ingest_direct("can10hz", logs, tmp_path / "catalog", tmp_path / "run")
-    left = [p for p in (tmp_path / "catalog").rglob("*") if p.is_file()]
+    # the lock file is not output: it stays (removing a lock file races with its next user)
+    left = [p for p in (tmp_path / "catalog").rglob("*") if p.is_file() and p.name != LOCK]
     assert left == []
     monkeypatch.setattr(pq, "write_table", real)
     s = ingest_direct("can10hz", logs, tmp_path / "catalog", tmp_path / "run2")

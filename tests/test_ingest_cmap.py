@@ -5,16 +5,16 @@ from __future__ import annotations
 import hashlib
 import shutil
 
+import ingest_groundtruth as groundtruth
 import numpy as np
 import pandas as pd
 import pytest
 
-from hevems_cli.catalog import list_trips, load_trip, load_trip_frame
+from hevems_cli.catalog import list_trips, load_trip_frame
 from hevems_cli.configs.common import CycleConfig
-from hevems_cli.cycles import load_cycle
-from hevems_cli.ingest import groundtruth
+from hevems_cli.cycles import load_cycle, load_trip
+from hevems_cli.ingest.batch import ingest_direct, load_source
 from hevems_cli.paths import DATA_DIR
-from pipelines.ingest import ingest_direct, load_source
 
 CMAP = DATA_DIR / "realworld" / "cmap"
 

@@ -7,13 +7,14 @@ import json
 
 import pytest
 
-from hevems_cli.catalog import list_trips, load_trip_frame, named_trips, resolve_named_trip
+from hevems_cli.catalog import list_trips, load_trip_frame, named_trips
 from hevems_cli.configs.common import VehicleConfig
+from hevems_cli.cycles import resolve_cycle
+from hevems_cli.ingest.batch import load_source
 from hevems_cli.ingest.files import config_sha256
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain
 from hevems_cli.paths import DATA_DIR, REPO_ROOT
-from pipelines.ingest import load_source
 
 CATALOG = DATA_DIR / "catalog"
 
@@ -35,7 +36,7 @@ def test_manifest_is_current_so_a_rerun_writes_nothing():
 @pytest.mark.parametrize("name", ["cycle1", "cycle2"])
 def test_named_cycles_load_from_any_directory_and_are_feasible(name, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    cyc = resolve_named_trip(name)
+    cyc = resolve_cycle(name)
     assert cyc.name == name
     assert 300 <= cyc.duration_s <= 2000
     assert cyc.metadata["source"] == "cmap"
@@ -43,7 +44,7 @@ def test_named_cycles_load_from_any_directory_and_are_feasible(name, tmp_path, m
 
 
 def test_cycle1_and_cycle2_are_different_vehicles():
-    a, b = resolve_named_trip("cycle1"), resolve_named_trip("cycle2")
+    a, b = resolve_cycle("cycle1"), resolve_cycle("cycle2")
     assert a.metadata["vehicle_id"] != b.metadata["vehicle_id"]
     assert set(named_trips()) >= {"cycle1", "cycle2"}
 

@@ -20,15 +20,13 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from hevems_cli import metrics
-from hevems_cli.configs.common import CycleConfig
-from hevems_cli.cycles import Cycle, load_cycle, standard_names
+from hevems_cli import cycles, metrics
+from hevems_cli.cycles import Cycle, load_cycle
 from hevems_cli.env.core import TrainingSet
 from hevems_cli.errors import HevError, InputError
 from hevems_cli.io import sha256_json, write_json_atomic
 from hevems_cli.model.api import CycleSteps, prepare_steps
 from hevems_cli.model.build import build_powertrain, model_hash
-from hevems_cli.paths import CONF_DIR
 
 
 @dataclass
@@ -81,19 +79,8 @@ class TrainingData:
 
 
 def resolve_cycle(name: str, catalog_dir: str) -> Cycle:
-    """A cycle by the name the `cycle` group accepts (conf/cycle/NAME.yaml), a standard cycle, or a
-    named trip of the ingest catalog."""
-    yaml = CONF_DIR / "cycle" / f"{name}.yaml"
-    if yaml.exists():
-        node = OmegaConf.merge(OmegaConf.structured(CycleConfig), OmegaConf.load(yaml))
-        return load_cycle(OmegaConf.to_object(node))
-    if name in standard_names():
-        return Cycle.standard(name)
-    try:
-        from hevems_cli.catalog import resolve_named_trip
-    except ImportError as exc:
-        raise HevError(f"train.cycles: unknown cycle '{name}' (standard: {', '.join(standard_names())})") from exc
-    return resolve_named_trip(name, catalog_dir)
+    """A training cycle by name: `hevems_cli.cycles.resolve_cycle` (its docstring gives the order)."""
+    return cycles.resolve_cycle(name, catalog_dir)
 
 
 def training_cycles(cfg) -> list[Cycle]:

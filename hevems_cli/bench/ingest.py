@@ -1,12 +1,12 @@
 """`hev bench ingest`: end-to-end ingest throughput on a generated 8-hour 10 Hz CAN/GPS log.
 
 The file: 288,000 rows x 20 columns (`--quick`: one hour, 36,000 rows), one sheet, made by
-`hevems_cli.ingest.generate` from the shipped CMAP trips (cached under .hev_cache/bench/, so its
+`hevems_cli.bench.synthetic_logs` from the shipped CMAP trips (cached under .hev_cache/bench/, so its
 generation is not timed). Variants, all on that same file in the same run:
 
 - `pandas + openpyxl: read only` (the baseline): `pd.read_excel(path, engine="openpyxl")`;
 - `fastexcel: read only`: the calamine reader alone, for reference;
-- `hev ingest (fastexcel)`: the whole stage minus Hydra/MLflow start-up (`pipelines.ingest
+- `hev ingest (fastexcel)`: the whole stage minus Hydra/MLflow start-up (`hevems_cli.ingest.batch
   .ingest_direct`): read, validate, segment, resample, derive, consistency checks, sha256 of the
   file, Parquet + catalog writes into a fresh folder;
 - `hev ingest (openpyxl reader)`: the same pipeline with `ingest.reader=openpyxl`.
@@ -30,7 +30,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import fastexcel
+import pandas as pd
+
 from hevems_cli.bench import cpu_name
+from hevems_cli.bench import synthetic_logs as gen
+from hevems_cli.catalog import read_catalog
+from hevems_cli.cycles import load_trip
+from hevems_cli.ingest.batch import ingest_direct
+from hevems_cli.io import write_json_atomic
 
 ROWS_FULL = 8 * 3600 * 10
 ROWS_QUICK = 3600 * 10
@@ -38,21 +46,14 @@ ROWS_QUICK = 3600 * 10
 
 def _machine() -> str:
     cpu = cpu_name()
-    import fastexcel
-    import openpyxl
-    import pandas
+    import openpyxl  # a dev extra (the baseline reader): imported only when the benchmark runs
 
-    return (f"{cpu}, Python {platform.python_version()}, pandas {pandas.__version__}, "
+    return (f"{cpu}, Python {platform.python_version()}, pandas {pd.__version__}, "
             f"openpyxl {openpyxl.__version__}, fastexcel {fastexcel.__version__}")
 
 
 def bench_file(rows: int, cache: Path = Path(".hev_cache/bench")) -> Path:
     """The generated log of `rows` 10 Hz rows (made once, then reused)."""
-    import pandas as pd
-
-    from hevems_cli.catalog import load_trip, read_catalog
-    from hevems_cli.ingest import generate as gen
-
     key = hashlib.sha256(Path(gen.__file__).read_bytes() + str(rows).encode()).hexdigest()[:10]
     path = Path(cache) / f"can10hz_{rows}_{key}.xlsx"
     if path.exists():
@@ -86,11 +87,6 @@ def _timed(fn, repeats: int) -> float:
 
 
 def main(json_path: str | None = None, quick: bool = False) -> dict:
-    import fastexcel
-    import pandas as pd
-
-    from pipelines.ingest import ingest_direct
-
     rows = ROWS_QUICK if quick else ROWS_FULL
     repeats = 3 if quick else 1
     path = bench_file(rows)
@@ -153,7 +149,5 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
     print(f"targets: ingest faster than openpyxl read: {verdict['ingest_faster_than_openpyxl_read']}; "
           f">= 3x faster than openpyxl ingest: {verdict['ingest_3x_faster_than_openpyxl_ingest']}")
     if json_path:
-        from hevems_cli.io import write_json_atomic
-
         write_json_atomic(Path(json_path), out)
     return out

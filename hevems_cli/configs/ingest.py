@@ -2,14 +2,59 @@
 
 `source` comes from the config group `conf/ingest/source/` (cmap, can10hz, all). Each mapped channel
 is keyed by its canonical SI name (the output column name, units in the name), so a message about
-a missing or inconsistent column can name both the logger's column and the mapping key.
+a missing or inconsistent column can name both the logger's column and the mapping key. Every
+closed choice is an Enum (member names are what a YAML file or an override writes), so a typo is
+refused when the config is composed, naming the field and the allowed values.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
+
+from omegaconf import OmegaConf
 
 from hevems_cli.configs.common import TrackingConfig
+from hevems_cli.paths import CONF_DIR
+
+
+class TimeKind(StrEnum):
+    datetime = "datetime"  # Excel date cells or ISO text
+    seconds = "seconds"  # numbers in `time.unit` since a start
+
+
+class TimeUnit(StrEnum):
+    s = "s"
+    ms = "ms"
+
+
+class VehicleIdFrom(StrEnum):
+    dir = "dir"  # the folder holding the file
+    stem = "stem"  # the file name without suffix
+    stem_prefix = "stem_prefix"  # the file name up to its first '_'
+    fixed = "fixed"  # `vehicle_id`
+
+
+class CsvSeparator(StrEnum):
+    auto = "auto"  # from the header line, when only one of , ; tab occurs there
+    comma = "comma"
+    semicolon = "semicolon"
+    tab = "tab"
+
+
+class CsvDecimal(StrEnum):
+    auto = "auto"  # ',' with a ';' or tab separator when the numbers are written that way, else '.'
+    point = "point"
+    comma = "comma"
+
+
+class Reader(StrEnum):
+    fastexcel = "fastexcel"  # calamine (Rust): the fast one
+    openpyxl = "openpyxl"  # slow; kept for the benchmark (a dev extra)
+
+
+SEPARATOR_CHAR = {CsvSeparator.comma: ",", CsvSeparator.semicolon: ";", CsvSeparator.tab: "\t"}
+DECIMAL_CHAR = {CsvDecimal.point: ".", CsvDecimal.comma: ","}
 
 
 @dataclass
@@ -25,8 +70,8 @@ class TimeConfig:
     """The time column: datetimes (Excel date cells, ISO text) or numbers in `unit` since a start."""
 
     column: str = "timestamp"
-    kind: str = "datetime"  # datetime | seconds
-    unit: str = "s"  # for kind=seconds: s | ms
+    kind: TimeKind = TimeKind.datetime
+    unit: TimeUnit = TimeUnit.s  # for kind=seconds
     format: str | None = None  # strftime format of text datetimes; None: ISO 8601
 
 
@@ -69,13 +114,14 @@ class SourceConfig:
     input: str = "data/raw/can10hz_sample"  # default input (file or folder), resolved like any input
     patterns: list[str] = field(default_factory=lambda: ["*.xlsx", "*.csv"])
     recursive: bool = True
-    vehicle_id_from: str = "stem_prefix"  # dir | stem | stem_prefix (text before the first '_') | fixed
+    vehicle_id_from: VehicleIdFrom = VehicleIdFrom.stem_prefix
     vehicle_id: str | None = None  # for vehicle_id_from=fixed
     time: TimeConfig = field(default_factory=TimeConfig)
     # canonical SI name -> logger column; speed_mps is required, everything else optional
     columns: dict[str, ChannelConfig] = field(default_factory=dict)
     required: list[str] = field(default_factory=lambda: ["speed_mps"])
-    csv_separator: str = ","
+    csv_separator: CsvSeparator = CsvSeparator.auto
+    csv_decimal: CsvDecimal = CsvDecimal.auto
     sheets: list[str] = field(default_factory=list)  # empty: every sheet, in workbook order
     resample_dt_s: float = 1.0
     validate: ValidateConfig = field(default_factory=ValidateConfig)
@@ -85,11 +131,16 @@ class SourceConfig:
 @dataclass
 class IngestOptions:
     strict: bool = False  # stop at the first bad file (exit code 2) instead of quarantining it
-    reader: str = "fastexcel"  # fastexcel (calamine) | openpyxl (slow; kept for the benchmark)
+    reader: Reader = Reader.fastexcel
     progress: bool = True
     plots: bool = True
     # what `source=all` ingests, each with its own conf/ingest/source/<name>.yaml
     all_sources: list[str] = field(default_factory=lambda: ["cmap", "can10hz"])
+    # read the catalog from the trip files' metadata and forget the manifest (every source file is
+    # read again): the way out of a corrupt or deleted catalog.parquet / manifest.json
+    rebuild_catalog: bool = False
+    # another ingest holds the output folder: wait for it (true) or stop at once (false)
+    wait_for_lock: bool = True
 
 
 @dataclass
@@ -107,10 +158,6 @@ SCHEMA = IngestConfig
 def _register_resolver() -> None:
     # conf/ingest.yaml adds conf/ingest to Hydra's search path so that the group is `source=`
     # (as the CLI contract says) while its files live in conf/ingest/source/
-    from omegaconf import OmegaConf
-
-    from hevems_cli.paths import CONF_DIR
-
     if not OmegaConf.has_resolver("hev_conf_dir"):
         OmegaConf.register_new_resolver("hev_conf_dir", lambda: CONF_DIR.as_posix())
 

@@ -2,6 +2,6 @@
 
 One module per job: readers (files -> SI arrays), validate (order, duplicates, impossible values,
 unit consistency), segment (trips), resample (1 s, time-averaged), process (one file end to end),
-store (the catalog folder, idempotent and atomic), generate (synthetic 10 Hz logs), groundtruth
-(segmentation against the CMAP survey's trips.csv). See docs/ingest.md.
+store (writing the catalog folder: idempotent, atomic, locked), batch (a whole ingest as a library
+call: `run_ingest`, `ingest_direct`, `load_source`). See docs/ingest.md.
 """

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from hevems_cli.configs.ingest import SourceConfig
 from hevems_cli.errors import InputError
+from hevems_cli.ingest.process import INGEST_VERSION
 from hevems_cli.io import sha256_json
 from hevems_cli.paths import resolve_input
 
@@ -29,8 +30,6 @@ def list_files(where: str, src: SourceConfig) -> list[Path]:
 
 def config_sha256(src: SourceConfig) -> str:
     """Everything in the source config that changes what a file produces (not where it came from)."""
-    from hevems_cli.ingest.process import INGEST_VERSION
-
     d = asdict(src)
     for k in ("input", "description", "patterns", "recursive"):
         d.pop(k, None)

@@ -8,6 +8,7 @@ import pandas as pd
 
 
 def plot_catalog(catalog: pd.DataFrame, path: Path) -> Path:
+    # matplotlib costs ~0.3 s of start-up (measured): only an ingest that draws pays it
     from hevems_cli.plots import _save, plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hevems_cli.configs.ingest import SourceConfig
+from hevems_cli.catalog import trip_relpath
+from hevems_cli.configs.ingest import Reader, SourceConfig, VehicleIdFrom
 from hevems_cli.ingest import resample as rs
 from hevems_cli.ingest.readers import read_log
 from hevems_cli.ingest.segment import Piece, keep, segment
@@ -24,7 +25,7 @@ from hevems_cli.ingest.units import CHECK_ONLY
 from hevems_cli.ingest.validate import CleanLog, consistency, validate
 
 # bump when a change to the code changes what a given file and config produce
-INGEST_VERSION = "1"
+INGEST_VERSION = "2"
 
 
 @dataclass
@@ -33,6 +34,11 @@ class Trip:
     frame: pd.DataFrame
     metadata: dict
     row: dict  # the catalog row
+
+    def renamed(self, trip_id: str) -> Trip:
+        """The same trip under another id (a collision resolved by the store)."""
+        return Trip(trip_id, self.frame, {**self.metadata, "trip_id": trip_id},
+                    {**self.row, "trip_id": trip_id, "file": trip_relpath(trip_id)})
 
 
 @dataclass
@@ -45,18 +51,12 @@ class FileResult:
 
 
 def vehicle_id(path: Path, src: SourceConfig) -> str:
-    how = src.vehicle_id_from
-    if how == "dir":
-        vid = path.parent.name
-    elif how == "stem":
-        vid = path.stem
-    elif how == "stem_prefix":
-        vid = path.stem.split("_")[0]
-    elif how == "fixed" and src.vehicle_id:
-        vid = src.vehicle_id
-    else:  # check_source rejects anything else before the batch starts
-        raise ValueError(f"vehicle_id_from={how!r}")
-    return re.sub(r"[^A-Za-z0-9_-]", "-", vid)
+    """The vehicle part of a trip id, from the file's place or the config (check_source validated
+    the choice); characters outside [A-Za-z0-9_-] become '-' (the store resolves any clash)."""
+    how = VehicleIdFrom(src.vehicle_id_from)
+    vid = {VehicleIdFrom.dir: path.parent.name, VehicleIdFrom.stem: path.stem,
+           VehicleIdFrom.stem_prefix: path.stem.split("_")[0], VehicleIdFrom.fixed: src.vehicle_id or ""}[how]
+    return re.sub(r"[^A-Za-z0-9_-]", "-", vid) or "-"
 
 
 def start_label(t0: float, is_datetime: bool) -> tuple[str, str]:
@@ -129,7 +129,7 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
         "start_reason": p.start_reason, "end_reason": p.end_reason, "channels": ",".join(channels),
         "rows_in": int(np.count_nonzero((clean.time_s >= t_a) & (clean.time_s <= t_b))),
         "source_file": ctx["file"], "source_sha256": ctx["sha256"], "config_sha256": ctx["config_sha256"],
-        "content_sha256": content_sha256(df), "file": f"trips/{trip_id}.parquet",
+        "content_sha256": content_sha256(df), "file": trip_relpath(trip_id),
     }
     meta = {**{k: v for k, v in row.items() if k != "file"},
             "channel_gaps": json.dumps(channel_gaps), "ingest_version": INGEST_VERSION,
@@ -137,7 +137,7 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
     return Trip(trip_id, df, meta, row), logged
 
 
-def process_file(path: Path, src: SourceConfig, reader: str, ctx: dict) -> FileResult:
+def process_file(path: Path, src: SourceConfig, reader: Reader, ctx: dict) -> FileResult:
     """All trips of one file, or `BadFile` (nothing of the file is kept)."""
     raw = read_log(path, src, reader)
     clean = validate(raw, src)

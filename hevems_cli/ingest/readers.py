@@ -9,18 +9,35 @@ plain InputError, which stops the run.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 
+import fastexcel
 import numpy as np
 import pandas as pd
 
-from hevems_cli.configs.ingest import SourceConfig
+from hevems_cli.configs.ingest import (
+    DECIMAL_CHAR,
+    SEPARATOR_CHAR,
+    CsvDecimal,
+    CsvSeparator,
+    Reader,
+    SourceConfig,
+    TimeKind,
+    TimeUnit,
+    VehicleIdFrom,
+)
 from hevems_cli.errors import InputError
 from hevems_cli.ingest.problems import BadFile
 from hevems_cli.ingest.units import factor
 
 EXCEL_SUFFIXES = (".xlsx", ".xlsm")
+TIME_UNIT_S = {TimeUnit.s: 1.0, TimeUnit.ms: 1e-3}
+CSV_SNIFF_BYTES = 1 << 16
+_DECIMAL_COMMA = re.compile(r"[-+]?\d+,\d+")
+_DECIMAL_POINT = re.compile(r"[-+]?\d*\.\d+([eE][-+]?\d+)?")
 
 
 @dataclass
@@ -53,8 +70,23 @@ def _wanted(src: SourceConfig) -> dict[str, str]:
     return cols
 
 
+def _choice(src: SourceConfig, owner, attr: str, kind: type[Enum], what: str) -> None:
+    """A closed choice given as text (a SourceConfig built in code) becomes its Enum member."""
+    value = getattr(owner, attr)
+    try:
+        setattr(owner, attr, kind(value))
+    except ValueError as exc:
+        raise InputError(f"source {src.name}: {what}: {value!r} is not one of "
+                         f"{', '.join(m.value for m in kind)}") from exc
+
+
 def check_source(src: SourceConfig) -> None:
     """Config mistakes (unknown channel or unit, no speed mapping) fail the run, not one file."""
+    for owner, attr, kind, what in ((src.time, "kind", TimeKind, "time.kind"), (src.time, "unit", TimeUnit, "time.unit"),
+                                    (src, "vehicle_id_from", VehicleIdFrom, "vehicle_id_from"),
+                                    (src, "csv_separator", CsvSeparator, "csv_separator"),
+                                    (src, "csv_decimal", CsvDecimal, "csv_decimal")):
+        _choice(src, owner, attr, kind, what)
     _wanted(src)
     for key in src.required:
         if key not in src.columns:
@@ -64,12 +96,12 @@ def check_source(src: SourceConfig) -> None:
     if src.segment.repair_max_s > src.segment.trip_gap_s:
         raise InputError(f"source {src.name}: segment.repair_max_s ({src.segment.repair_max_s:g}) is longer "
                          f"than segment.trip_gap_s ({src.segment.trip_gap_s:g})")
-    if src.vehicle_id_from not in ("dir", "stem", "stem_prefix", "fixed") or \
-            (src.vehicle_id_from == "fixed" and not src.vehicle_id):
-        raise InputError(f"source {src.name}: vehicle_id_from: '{src.vehicle_id_from}' is not dir, stem, "
-                         f"stem_prefix or fixed (fixed needs vehicle_id)")
+    if src.vehicle_id_from == VehicleIdFrom.fixed and not src.vehicle_id:
+        raise InputError(f"source {src.name}: vehicle_id_from=fixed needs vehicle_id")
     if src.resample_dt_s <= 0:
         raise InputError(f"source {src.name}: resample_dt_s must be > 0, got {src.resample_dt_s}")
+    if src.csv_separator == CsvSeparator.comma and src.csv_decimal == CsvDecimal.comma:
+        raise InputError(f"source {src.name}: csv_decimal=comma needs csv_separator semicolon, tab or auto")
 
 
 def _missing(path: Path, src: SourceConfig, present: set[str], sheet: str, notes: list[str]) -> None:
@@ -113,13 +145,8 @@ def _times(path: Path, sheet: str, values, src: SourceConfig) -> np.ndarray:
     tc = src.time
     where = f" sheet {sheet!r}" if sheet else ""
     s = pd.Series(values)
-    if tc.kind == "seconds":
-        unit = {"s": 1.0, "ms": 1e-3}.get(tc.unit)
-        if unit is None:
-            raise InputError(f"source {src.name}: time.unit: '{tc.unit}' is not s or ms")
-        return _numeric(path, sheet, tc.column, "time", s, src) * unit
-    if tc.kind != "datetime":
-        raise InputError(f"source {src.name}: time.kind: '{tc.kind}' is not datetime or seconds")
+    if tc.kind == TimeKind.seconds:
+        return _numeric(path, sheet, tc.column, "time", s, src) * TIME_UNIT_S[TimeUnit(tc.unit)]
     if pd.api.types.is_datetime64_any_dtype(s.dtype):
         dt = s
     elif pd.api.types.is_numeric_dtype(s.dtype) and len(s) and s.notna().any():
@@ -148,12 +175,10 @@ def _assemble(path: Path, src: SourceConfig, parts: list[tuple[str, dict, int]],
     for k in keys:
         chans[k] = chans[k] * factor(k, src.columns[k].unit, src.name)
     return RawLog(path, time, chans, rows, sheet, [p[0] for p in parts], columns_in_file,
-                  src.time.kind == "datetime", notes)
+                  src.time.kind == TimeKind.datetime, notes)
 
 
 def _read_xlsx_fastexcel(path: Path, src: SourceConfig) -> RawLog:
-    import fastexcel
-
     wanted = _wanted(src)
     try:
         reader = fastexcel.read_excel(str(path))
@@ -169,7 +194,7 @@ def _read_xlsx_fastexcel(path: Path, src: SourceConfig) -> RawLog:
     parts: list[tuple[str, dict, int]] = []
     ncols = 0
     dtypes = {c: "float" for c, k in wanted.items() if k != "__time__"}
-    if src.time.kind == "seconds":
+    if src.time.kind == TimeKind.seconds:
         dtypes[src.time.column] = "float"
     for name in chosen:
         try:
@@ -245,20 +270,71 @@ def _read_xlsx_openpyxl(path: Path, src: SourceConfig) -> RawLog:
     return _assemble(path, src, parts, ncols, notes)
 
 
+def _sniff_lines(path: Path) -> list[str]:
+    """The first non-empty lines of a CSV (for detecting its separator and decimal mark)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(CSV_SNIFF_BYTES)
+    except OSError as exc:
+        raise BadFile(f"{path}: cannot read ({exc.strerror})") from exc
+    lines = head.decode("utf-8-sig", errors="replace").splitlines()
+    if len(head) == CSV_SNIFF_BYTES:
+        lines = lines[:-1]  # the last line may be cut
+    lines = [ln for ln in lines if ln.strip()]
+    if not lines:
+        raise BadFile(f"{path}: empty file (no header, no data rows)")
+    return lines[:50]
+
+
+def csv_format(path: Path, src: SourceConfig) -> tuple[str, str]:
+    """(separator, decimal mark) of a CSV: as configured, or detected where that is unambiguous
+    (the one separator of , ; tab in the header; a decimal comma where the numbers use it)."""
+    lines = _sniff_lines(path)
+    sep = SEPARATOR_CHAR.get(CsvSeparator(src.csv_separator))
+    if sep is None:
+        found = [c for c in (",", ";", "\t") if c in lines[0]]
+        if len(found) > 1:
+            raise BadFile(f"{path}: cannot tell the CSV separator (the header has {' and '.join(map(repr, found))}); "
+                          f"set csv_separator (comma, semicolon, tab) in source {src.name}")
+        sep = found[0] if found else ","
+    dec = DECIMAL_CHAR.get(CsvDecimal(src.csv_decimal))
+    if dec is None:
+        fields = [f.strip().strip('"') for ln in lines[1:] for f in ln.split(sep)]
+        comma = sum(bool(_DECIMAL_COMMA.fullmatch(f)) for f in fields) if sep != "," else 0
+        point = sum(bool(_DECIMAL_POINT.fullmatch(f)) for f in fields)
+        if comma and point:
+            raise BadFile(f"{path}: cannot tell the decimal mark (numbers written both with ',' and '.'); "
+                          f"set csv_decimal (point, comma) in source {src.name}")
+        dec = "," if comma else "."
+    return sep, dec
+
+
+def _one_column_hint(path: Path, present: list[str], sep: str) -> None:
+    """A header read as one column holding another separator: say so (not 'column missing')."""
+    if len(present) == 1:
+        other = [c for c in (",", ";", "\t") if c != sep and c in present[0]]
+        if other:
+            raise BadFile(f"{path}: the header is one column {present[0][:40]!r} with separator {sep!r}; "
+                          f"the file looks {other[0]!r}-separated (set csv_separator, or auto)")
+
+
 def _read_csv(path: Path, src: SourceConfig) -> RawLog:
     wanted = _wanted(src)
+    sep, dec = csv_format(path, src)
+    opts = {"sep": sep, "decimal": dec, "encoding": "utf-8-sig"}
     try:
-        header = pd.read_csv(path, nrows=0, sep=src.csv_separator)
+        header = pd.read_csv(path, nrows=0, **opts)
     except pd.errors.EmptyDataError as exc:
         raise BadFile(f"{path}: empty file (no header, no data rows)") from exc
     except Exception as exc:
         raise BadFile(f"{path}: cannot read as CSV ({type(exc).__name__}: {str(exc)[:120]})") from exc
     present = [str(c) for c in header.columns]
+    _one_column_hint(path, present, sep)
     notes: list[str] = []
     _missing(path, src, set(present), "", notes)
     use = [c for c in present if c in wanted]
     try:
-        df = pd.read_csv(path, usecols=use, sep=src.csv_separator, low_memory=False)
+        df = pd.read_csv(path, usecols=use, low_memory=False, **opts)
     except Exception as exc:
         raise BadFile(f"{path}: cannot read as CSV ({type(exc).__name__}: {str(exc)[:120]})") from exc
     if len(df) == 0:
@@ -271,16 +347,14 @@ def _read_csv(path: Path, src: SourceConfig) -> RawLog:
     return _assemble(path, src, [("", data, len(df))], len(present), notes)
 
 
-def read_log(path: Path, src: SourceConfig, reader: str = "fastexcel") -> RawLog:
+def read_log(path: Path, src: SourceConfig, reader: Reader = Reader.fastexcel) -> RawLog:
     """The file's mapped channels in SI, with the row of each sample for messages."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in EXCEL_SUFFIXES:
-        if reader == "fastexcel":
-            return _read_xlsx_fastexcel(path, src)
-        if reader == "openpyxl":
+        if Reader(reader) == Reader.openpyxl:
             return _read_xlsx_openpyxl(path, src)
-        raise InputError(f"ingest.reader: '{reader}' is not fastexcel or openpyxl")
+        return _read_xlsx_fastexcel(path, src)
     if suffix == ".csv":
         return _read_csv(path, src)
     raise BadFile(f"{path}: not a .xlsx or .csv file")

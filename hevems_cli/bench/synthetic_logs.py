@@ -13,22 +13,28 @@ How a log is made (docs/ingest.md, "Sample 10 Hz logs"):
    some stops and drifts gently, plus correlated receiver noise and 1e-6 deg quantisation.
 `bad_log(kind, ...)` makes the deliberately broken files the tests feed to `hev ingest`.
 
-`python -m hevems_cli.ingest.generate [--out DIR]` rewrites the shipped samples in
-data/raw/can10hz_sample from trips of the shipped catalog.
+Tooling, not a stage: `hev bench ingest` makes its large log with it, the tests their logs, and
+`python tools/make_can10hz_samples.py` the shipped samples in data/raw/can10hz_sample. It lives in
+the installed package (not in tools/) because the benchmark, installed, needs it; no stage imports it.
 """
 
 from __future__ import annotations
 
-import argparse
 import datetime as dt
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import xlsxwriter
 
+from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+from hevems_cli.configs.simulate import RuleControllerConfig
+from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import Cycle
 from hevems_cli.ingest.units import RPM_RADPS
+from hevems_cli.model.api import prepare_steps, rollout
+from hevems_cli.model.build import build_powertrain
 
 TIME_COL = "Timestamp"
 # logger header -> (trajectory column or special, SI -> logger factor, quantum, noise sigma)
@@ -85,12 +91,6 @@ def concat_cycles(cycles: list[Cycle], idle_s: float = 30.0) -> Cycle:
 
 def model_channels(cycle: Cycle, vehicle=None, controller=None) -> pd.DataFrame:
     """The model's per-step powertrain signals on `cycle` under the rule-based baseline."""
-    from hevems_cli.configs.common import ProblemConfig, VehicleConfig
-    from hevems_cli.configs.simulate import RuleControllerConfig
-    from hevems_cli.controllers.rule import rule_policy
-    from hevems_cli.model.api import prepare_steps, rollout
-    from hevems_cli.model.build import build_powertrain
-
     pt = build_powertrain(vehicle or VehicleConfig())
     # trace_miss: a real trace may ask a few steps more than the powertrain gives; the log then
     # shows what the model delivered there (the speed channel still shows the driven speed)
@@ -164,14 +164,13 @@ def make_log(cycle: Cycle, start: dt.datetime, seed: int = 0, noise: Noise | Non
 
 def write_xlsx(df: pd.DataFrame, path: Path, sheets: list[tuple[str, slice]] | None = None) -> Path:
     """An Excel workbook the way loggers export: a header row, date-time cells, plain numbers."""
-    import xlsxwriter
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     sheets = sheets or [("Log", slice(0, len(df)))]
     wb = xlsxwriter.Workbook(str(path), {"constant_memory": True})
     # a fixed creation date keeps the bytes (and so the sha256 the catalog is keyed by) reproducible
     first = df[TIME_COL].iloc[0].to_pydatetime() if len(df) else dt.datetime(2000, 1, 1)
+    # the title names the generator's old module: the shipped samples' bytes (and sha256) stay as they are
     wb.set_properties({"title": "SYNTHETIC 10 Hz CAN/GPS log (hevems_cli.ingest.generate)", "created": first})
     fmt = wb.add_format({"num_format": "yyyy-mm-dd hh:mm:ss.000"})
     cols = list(df.columns)
@@ -267,8 +266,6 @@ def bad_log(kind: str, df: pd.DataFrame, path: Path, rate_hz: float = 10.0) -> P
 
 def _write_xlsx_mixed(df: pd.DataFrame, path: Path) -> Path:
     """Like write_xlsx, but cells may hold text (xlsxwriter's generic write)."""
-    import xlsxwriter
-
     wb = xlsxwriter.Workbook(str(path))
     fmt = wb.add_format({"num_format": "yyyy-mm-dd hh:mm:ss.000"})
     ws = wb.add_worksheet("Log")
@@ -283,47 +280,3 @@ def _write_xlsx_mixed(df: pd.DataFrame, path: Path) -> Path:
                 ws.write_number(r, j, float(x))
     wb.close()
     return path
-
-
-# The shipped samples: (file, sheets of (CMAP trip id, name)) -- short, clean trips of different vehicles
-SAMPLES = [
-    ("SYN01_2007-04-09.xlsx", [("cmap_4115957_1_20070409T185216", "Log")]),
-    ("SYN02_2007-07-03.xlsx", [("cmap_4112082_1_20070703T142317", "Afternoon"),
-                               ("cmap_4112082_1_20070703T191646", "Evening")]),
-    ("SYN03_2007-03-13.csv", [("cmap_4116361_1_20070313T142010", "")]),
-]
-
-
-def make_samples(out: Path, catalog_dir: str = "data/catalog") -> list[Path]:
-    """Rewrite the shipped sample logs from trips of the CMAP catalog (deterministic seeds)."""
-    from hevems_cli.catalog import load_trip
-
-    written = []
-    for i, (name, parts) in enumerate(SAMPLES):
-        frames, day = [], dt.datetime.strptime(name.split("_")[1].split(".")[0], "%Y-%m-%d")
-        for j, (trip, _) in enumerate(parts):
-            cyc = load_trip(catalog_dir, trip)
-            start = dt.datetime.fromisoformat(cyc.metadata["start_time"]).time()
-            frames.append(make_log(cyc, dt.datetime.combine(day, start), seed=100 * i + j))
-        path = Path(out) / name
-        if name.endswith(".csv"):
-            written.append(write_csv(frames[0], path))
-            continue
-        df = pd.concat(frames, ignore_index=True)
-        bounds = np.cumsum([0] + [len(f) for f in frames])
-        sheets = [(p[1], slice(int(bounds[k]), int(bounds[k + 1]))) for k, p in enumerate(parts)]
-        written.append(write_xlsx(df, path, sheets))
-    return written
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="data/raw/can10hz_sample")
-    ap.add_argument("--catalog-dir", default="data/catalog")
-    args = ap.parse_args(argv)
-    for p in make_samples(Path(args.out), args.catalog_dir):
-        print(f"wrote {p} ({p.stat().st_size / 1e3:.0f} kB)")
-
-
-if __name__ == "__main__":
-    main()
