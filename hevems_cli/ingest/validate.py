@@ -125,6 +125,10 @@ def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
     chans = {k: v[keep].copy() for k, v in raw.channels.items()}
     rows = raw.row[keep]
     v = chans.pop("speed_mps")
+    if np.isfinite(v).sum() < 2:  # nothing to segment: a wrong column, not a file without trips
+        col = src.columns["speed_mps"].column
+        raise BadFile(f"{raw.path}: column '{col}' (columns.speed_mps): no speed values "
+                      f"({int(np.isfinite(v).sum())} of {len(v)} rows hold a number)", column=col)
     steps = np.diff(t)
     period = float(np.median(steps))
     vc = src.validate
