@@ -1,4 +1,5 @@
 # hev ingest [source=all|cmap|can10hz] [input=FILE_OR_DIR] [output=DIR] [ingest.strict=true]
+#            [ingest.rebuild_catalog=true] [ingest.wait_for_lock=false] [source.csv_separator=semicolon]
 # Default: every shipped source (the CMAP real-world logs and the synthetic 10 Hz samples) into
 # data/catalog. Sources live in conf/ingest/source/ (the group `source`, found through the search
 # path entry below). See docs/ingest.md.

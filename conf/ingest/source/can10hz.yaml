@@ -1,5 +1,5 @@
 # 10 Hz CAN-bus + GPS logger in the seed's field list (.xlsx, one or more sheets, or .csv).
-# The shipped files in data/raw/can10hz_sample are SYNTHETIC (hevems_cli/ingest/generate.py).
+# The shipped files in data/raw/can10hz_sample are SYNTHETIC (hevems_cli/bench/synthetic_logs.py).
 name: can10hz
 description: "10 Hz CAN/GPS logger, seed field list (time, speed, acceleration, distance, GPS, powers, MG torque/speed)"
 input: data/raw/can10hz_sample
