@@ -318,12 +318,19 @@ def _one_column_hint(path: Path, present: list[str], sep: str) -> None:
                           f"the file looks {other[0]!r}-separated (set csv_separator, or auto)")
 
 
+def _not_utf8(path: Path, exc: UnicodeDecodeError) -> BadFile:
+    return BadFile(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+                   f"save the log as UTF-8")
+
+
 def _read_csv(path: Path, src: SourceConfig) -> RawLog:
     wanted = _wanted(src)
     sep, dec = csv_format(path, src)
     opts = {"sep": sep, "decimal": dec, "encoding": "utf-8-sig"}
     try:
         header = pd.read_csv(path, nrows=0, **opts)
+    except UnicodeDecodeError as exc:
+        raise _not_utf8(path, exc) from exc
     except pd.errors.EmptyDataError as exc:
         raise BadFile(f"{path}: empty file (no header, no data rows)") from exc
     except Exception as exc:
@@ -335,6 +342,8 @@ def _read_csv(path: Path, src: SourceConfig) -> RawLog:
     use = [c for c in present if c in wanted]
     try:
         df = pd.read_csv(path, usecols=use, low_memory=False, **opts)
+    except UnicodeDecodeError as exc:
+        raise _not_utf8(path, exc) from exc
     except Exception as exc:
         raise BadFile(f"{path}: cannot read as CSV ({type(exc).__name__}: {str(exc)[:120]})") from exc
     if len(df) == 0:
