@@ -1,13 +1,15 @@
-"""`hev simulate`: a closed-loop controller (the rule-based baseline) over one cycle."""
+"""`hev simulate`: a closed-loop controller (controller=rule | ecms, docs/controllers.md) over one cycle."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
-from hevems_cli.configs.simulate import SimulateConfig
+from hevems_cli.configs.simulate import CONTROLLERS, SimulateConfig
+from hevems_cli.controllers.ecms import check_ecms_config, ecms_policy
 from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import load_cycle
+from hevems_cli.errors import HevError
 from hevems_cli.io import write_parquet_atomic
 from hevems_cli.model.api import prepare_steps, rollout, trajectory_figures
 from hevems_cli.model.build import build_powertrain, model_hash
@@ -15,12 +17,28 @@ from hevems_cli.plots import plot_power_split, plot_soc
 from hevems_cli.tracking import StageRun
 
 
+def check_controller(cfg: SimulateConfig) -> None:
+    if cfg.controller.name not in CONTROLLERS:
+        raise HevError(f"controller.name: '{cfg.controller.name}' is not one of {', '.join(CONTROLLERS)}")
+    if cfg.controller.name == "ecms":
+        check_ecms_config(cfg.ecms)
+
+
+def controller_policy(cfg: SimulateConfig, pt, steps):
+    """(`policy(k, soc) -> P_e`, extra summary fields) of the configured controller."""
+    if cfg.controller.name == "ecms":
+        policy = ecms_policy(cfg.ecms, pt, steps, cfg.problem)
+        return policy, {"lambda0_g_per_soc": policy.lambda0_g_per_soc, "lambda0_source": cfg.ecms.lambda0_source}
+    return rule_policy(cfg.controller, steps, pt.pe_max_w), {}
+
+
 def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
     t0 = time.perf_counter()
+    check_controller(cfg)
     cycle = load_cycle(cfg.cycle)
     pt = build_powertrain(cfg.vehicle)
     steps = prepare_steps(pt, cycle, cfg.problem.trace_miss)
-    policy = rule_policy(cfg.controller, steps, pt.pe_max_w)
+    policy, controller_info = controller_policy(cfg, pt, steps)
     p = cfg.problem
     traj = rollout(pt, steps, policy, p.soc_initial, p.soc_ref, p.delta)
     figures = trajectory_figures(traj, steps.distance_m, cfg.vehicle.fuel_density_kgpl)
@@ -41,6 +59,8 @@ def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
         "steps": steps.n,
         "trace_misses": steps.trace_misses,
         **figures,
+        "soc_min": float(min(traj["soc"].min(), traj["soc_next"].min())),
+        **controller_info,
         "wall_s": time.perf_counter() - t0,
     }
     print(f"{cycle.name}: {figures['fuel_g']:.1f} g, {figures['fuel_l_per_100km']:.3f} L/100 km, "

@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
+from hevems_cli.configs.dp import DPGridConfig
+
+CONTROLLERS = ("rule", "ecms")
 
 
 @dataclass
@@ -20,11 +23,38 @@ class RuleControllerConfig:
 
 
 @dataclass
+class EcmsConfig:
+    """Adaptive ECMS (docs/controllers.md): per step the grid engine power minimising
+    fuel_g - lambda * dSoC, lambda = lambda_0 + k_p * (SoC_ref - SoC) + the window term."""
+
+    # lambda_0 (g per unit SoC): vehicle (engine's best efficiency, model.equivalence), dp (DP's
+    # fuel-final-SoC slope on lambda0_cycle, final SoC pinned at SoC_0 + lambda0_dp_offsets) or value
+    lambda0_source: str = "vehicle"
+    lambda0_g_per_soc: float | None = None
+    lambda0_cycle: str = "udds"
+    lambda0_dp_offsets: list[float] = field(default_factory=lambda: [-0.02, 0.0, 0.02])
+    # feedback on SoC_ref - SoC, g per unit SoC per unit SoC
+    k_p: float = 2000.0
+    # SoC window: beyond [soc_low, soc_high] lambda gets k_window * distance (soft); with
+    # hard_window, powers that would leave the window are not candidates (unless none is left)
+    soc_low: float = 0.5
+    soc_high: float = 0.7
+    k_window: float = 20000.0
+    hard_window: bool = False
+    # engine-power candidates 0, grid_step_w, ..., P_max (the maximum always included)
+    grid_step_w: float = 250.0
+    # DP grid for lambda0_source=dp
+    dp: DPGridConfig = field(default_factory=lambda: DPGridConfig(progress=False, cache=False, plots=False))
+
+
+@dataclass
 class SimulateConfig:
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     cycle: CycleConfig = field(default_factory=CycleConfig)
     problem: ProblemConfig = field(default_factory=ProblemConfig)
+    # controller.name (rule | ecms) picks the controller; the rule's parameters are controller.*
     controller: RuleControllerConfig = field(default_factory=RuleControllerConfig)
+    ecms: EcmsConfig = field(default_factory=EcmsConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     plots: bool = True
 

@@ -1,0 +1,155 @@
+"""Adaptive ECMS, the equivalent-consumption minimisation strategy (Paganelli et al. 2002; Onori,
+Serrao & Rizzoni 2016), as a baseline beside DP and the rule (docs/controllers.md).
+
+At every step, from the actual SoC, the engine power is
+
+    P_e* = argmin over {0, grid_step_w, 2 grid_step_w, ..., P_max} of  fuel_g(P_e) - lambda * dSoC(P_e)
+
+over the powers the model can serve at that SoC (`powertrain.step_outcome`, the same kernel every
+controller and DP use), with the adaptive equivalence factor (g per unit SoC)
+
+    lambda = lambda_0 + k_p * (SoC_ref - SoC)
+             + k_window * (max(soc_low - SoC, 0) - max(SoC - soc_high, 0)).
+
+lambda_0 comes from vehicle data (`model.equivalence.engine_g_per_soc`), from DP's fuel-final-SoC
+slope on a named cycle, or is given. With `hard_window`, candidates that would leave
+[soc_low, soc_high] (or move further out when already outside) are dropped unless none is left.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from omegaconf import OmegaConf
+
+from hevems_cli.configs.common import CycleConfig
+from hevems_cli.cycles import Cycle, load_cycle
+from hevems_cli.dp import fuel_vs_final_soc, tradeoff_slope
+from hevems_cli.errors import HevError
+from hevems_cli.model import powertrain as K
+from hevems_cli.model.api import CycleSteps, prepare_steps
+from hevems_cli.model.equivalence import engine_g_per_soc
+from hevems_cli.paths import CONF_DIR
+
+LAMBDA0_SOURCES = ("vehicle", "dp", "value")
+
+
+@njit(cache=True)
+def ecms_lambda(soc, lambda0, k_p, soc_ref, k_window, soc_low, soc_high):
+    """The adaptive equivalence factor (g per unit SoC) at `soc`."""
+    lam = lambda0 + k_p * (soc_ref - soc)
+    if soc < soc_low:
+        lam += k_window * (soc_low - soc)
+    elif soc > soc_high:
+        lam -= k_window * (soc - soc_high)
+    return lam
+
+
+@njit(cache=True)
+def ecms_engine_power(pt, vbar, force, pd, dt, soc, lam, grid_step_w, hard_window, soc_low, soc_high, out):
+    """The grid engine power minimising fuel_g - lam * dSoC among those feasible at `soc`.
+
+    Ties go to the lower power. Braking and standstill (P_d <= 0): 0 (the model forces it).
+    -1.0 when no grid power is feasible (the rollout's projection then decides).
+    """
+    if pd <= 0.0:
+        return 0.0
+    n = int(math.floor(pt.pe_max_w / grid_step_w + 1e-9)) + 1
+    if n * grid_step_w < pt.pe_max_w + 0.5 * grid_step_w:
+        n += 1  # the engine maximum is always a candidate
+    lo = min(soc, soc_low)
+    hi = max(soc, soc_high)
+    best, best_j = -1.0, math.inf
+    kept, kept_j = -1.0, math.inf  # best among candidates that respect the hard window
+    for i in range(n):
+        pe = min(i * grid_step_w, pt.pe_max_w)
+        ok, nxt, fuel = K.step_outcome(pt, vbar, force, pd, dt, pe, soc, out)
+        if not ok:
+            continue
+        j = fuel - lam * (nxt - soc)
+        if j < best_j:
+            best, best_j = pe, j
+        if hard_window and lo <= nxt <= hi and j < kept_j:
+            kept, kept_j = pe, j
+    if hard_window and kept >= 0.0:
+        return kept
+    return best
+
+
+def dp_lambda0_g_per_soc(pt, cycle: Cycle, problem, dp_cfg, offsets) -> float:
+    """DP's fuel-final-SoC slope (g per unit SoC) on `cycle`, final SoC pinned at SoC_0 + offsets.
+
+    The only use of the DP reference in this module (kept in one function so it can be re-pointed).
+    """
+    steps = prepare_steps(pt, cycle, problem.trace_miss)
+    finals = [problem.soc_initial + float(o) for o in offsets]
+    slope = tradeoff_slope(fuel_vs_final_soc(pt, steps, problem, dp_cfg, finals, progress=False))
+    if not math.isfinite(slope) or slope <= 0.0:
+        raise HevError(f"ecms.lambda0_cycle: DP's fuel-final-SoC slope on '{cycle.name}' is {slope} "
+                       f"(need two reachable final SoCs among offsets {list(offsets)})")
+    return slope
+
+
+def named_cycle(name: str) -> Cycle:
+    """A cycle by the name `cycle=NAME` accepts (conf/cycle/NAME.yaml: standard or catalog trip)."""
+    yaml = CONF_DIR / "cycle" / f"{name}.yaml"
+    if not yaml.exists():
+        return Cycle.standard(name)
+    return load_cycle(OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CycleConfig), OmegaConf.load(yaml))))
+
+
+def check_ecms_config(cfg) -> None:
+    """One-line errors for values the controller cannot use."""
+    if cfg.lambda0_source not in LAMBDA0_SOURCES:
+        raise HevError(f"ecms.lambda0_source: '{cfg.lambda0_source}' is not one of {', '.join(LAMBDA0_SOURCES)}")
+    if cfg.lambda0_source == "value" and not (cfg.lambda0_g_per_soc is not None and cfg.lambda0_g_per_soc > 0):
+        raise HevError(f"ecms.lambda0_g_per_soc: must be > 0 with lambda0_source=value, got {cfg.lambda0_g_per_soc}")
+    if not (cfg.grid_step_w > 0 and math.isfinite(cfg.grid_step_w)):
+        raise HevError(f"ecms.grid_step_w: must be > 0, got {cfg.grid_step_w}")
+    for key in ("k_p", "k_window"):
+        if not getattr(cfg, key) >= 0:
+            raise HevError(f"ecms.{key}: must be >= 0, got {getattr(cfg, key)}")
+    if not 0.0 <= cfg.soc_low < cfg.soc_high <= 1.0:
+        raise HevError(f"ecms.soc_low, ecms.soc_high: need 0 <= soc_low < soc_high <= 1, "
+                       f"got {cfg.soc_low}, {cfg.soc_high}")
+    if cfg.lambda0_source == "dp" and len(cfg.lambda0_dp_offsets) < 2:
+        raise HevError(f"ecms.lambda0_dp_offsets: need at least two final-SoC offsets, got {cfg.lambda0_dp_offsets}")
+
+
+def resolve_lambda0(cfg, pt, problem) -> float:
+    """lambda_0 in g per unit SoC from `cfg.lambda0_source` (vehicle | dp | value)."""
+    check_ecms_config(cfg)
+    if cfg.lambda0_source == "vehicle":
+        return engine_g_per_soc(pt)
+    if cfg.lambda0_source == "value":
+        return float(cfg.lambda0_g_per_soc)
+    try:
+        cycle = named_cycle(cfg.lambda0_cycle)
+    except HevError as e:
+        raise HevError(f"ecms.lambda0_cycle: {e}") from None
+    return dp_lambda0_g_per_soc(pt, cycle, problem, cfg.dp, cfg.lambda0_dp_offsets)
+
+
+def ecms_policy(cfg, pt, steps: CycleSteps, problem):
+    """`policy(k, soc) -> P_e` for `hevems_cli.model.api.rollout` (same shape as `rule_policy`).
+
+    `cfg` is an `EcmsConfig`, `problem` a `ProblemConfig` (SoC_ref; SoC_0 and the cost for
+    lambda0_source=dp). The chosen power is feasible at the actual SoC, so the rollout's
+    projection keeps it; `policy.lambda0_g_per_soc` records the lambda_0 used.
+    """
+    lambda0 = resolve_lambda0(cfg, pt, problem)
+    args = (float(cfg.k_p), float(problem.soc_ref), float(cfg.k_window), float(cfg.soc_low), float(cfg.soc_high))
+    grid, hard = float(cfg.grid_step_w), bool(cfg.hard_window)
+    vbar, force, pd_, dt = steps.vbar_mps, steps.force_n, steps.p_demand_w, steps.dt_s
+    out = np.zeros(K.SPLIT_FIELDS)
+
+    def policy(k: int, soc: float) -> float:
+        lam = ecms_lambda(soc, lambda0, *args)
+        pe = ecms_engine_power(pt, vbar[k], force[k], pd_[k], dt[k], soc, lam, grid, hard,
+                               args[3], args[4], out)
+        return max(pe, 0.0)
+
+    policy.lambda0_g_per_soc = lambda0
+    return policy
