@@ -47,16 +47,19 @@ def client(uri: str | None = None):
 
 def resolve_run(ref: str | Path, artifact_path: str, uri: str | None = None) -> Path:
     """A run's file or folder `artifact_path` as a local path, from a reference that is either
-    a local folder (the run's output dir, or the artifact itself) or an MLflow run id.
+    a local path (the run's output dir, the artifact itself, or a file inside the artifact folder)
+    or an MLflow run id.
 
     For a run id: the run's output dir when it is still on this machine (tag `hev.output_dir`),
     else the artifact downloaded from the store. Raises `HevError` in one line otherwise."""
     p = Path(ref).expanduser()
     if p.exists():
-        if (p / artifact_path).exists():
-            return p / artifact_path
-        if p.name == Path(artifact_path).name:
-            return p
+        name = Path(artifact_path).name
+        for folder in (p, p.parent) if p.is_file() else (p,):  # a file: the folder it is in
+            if (folder / artifact_path).exists():
+                return folder / artifact_path
+            if folder.name == name:
+                return folder
         raise HevError(f"{ref}: no {artifact_path} in that folder")
     store = tracking_uri(uri)
     c = client(store)

@@ -20,7 +20,7 @@ def _tradeoff(cfg: DPConfig, pt, steps, out_dir: Path, run: StageRun, name: str)
     targets = [cfg.problem.soc_initial + off for off in cfg.dp.tradeoff_offsets]
     df = fuel_vs_final_soc(pt, steps, cfg.problem, cfg.dp, targets,
                            fuel_density_kgpl=cfg.vehicle.fuel_density_kgpl)
-    slope = tradeoff_slope(df)
+    slope = tradeoff_slope(df, cfg.problem.soc_initial)
     csv = out_dir / "tradeoff.csv"
     tmp = csv.with_name(".tradeoff.csv.tmp")
     df.to_csv(tmp, index=False)

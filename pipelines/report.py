@@ -16,6 +16,7 @@ from pathlib import Path
 
 from hevems_cli.errors import HevError
 from hevems_cli.evaluation.report import text_table, write_report
+from hevems_cli.tracking import client, resolve_run
 
 KEYS = ("eval_dir", "run_id", "out")
 
@@ -45,46 +46,44 @@ def _load_summary(folder: Path) -> dict:
     return s
 
 
-def _from_store(run_id: str | None, out: str | None) -> Path:
-    from mlflow.tracking import MlflowClient
-
-    from hevems_cli.tracking import tracking_uri
-
-    uri = tracking_uri()
-    client = MlflowClient(tracking_uri=uri)
+def _eval_run(store, run_id: str | None):
+    """The eval run named (or the latest FINISHED one) in the tracking store."""
     if run_id is None:
-        exp = client.get_experiment_by_name("hev-eval")
-        runs = [] if exp is None else client.search_runs(
+        exp = store.get_experiment_by_name("hev-eval")
+        runs = [] if exp is None else store.search_runs(
             [exp.experiment_id], filter_string="attributes.status = 'FINISHED'",
             order_by=["attributes.start_time DESC"], max_results=1)
         if not runs:
-            raise HevError(f"no finished eval run in the tracking store {uri}")
+            raise HevError(f"no finished eval run in the tracking store {store.tracking_uri}")
         run = runs[0]
     else:
         try:
-            run = client.get_run(run_id)
+            run = store.get_run(run_id)
         except Exception as exc:  # MlflowException for an unknown id
-            raise HevError(f"run_id: no run '{run_id}' in the tracking store {uri}") from exc
+            raise HevError(f"run_id: no run '{run_id}' in the tracking store {store.tracking_uri}") from exc
     if run.data.tags.get("hev.stage") != "eval":
         raise HevError(f"run_id: run '{run.info.run_id}' is not an eval run")
-    local = Path(run.data.tags.get("hev.output_dir", ""))
-    if out is None and local.is_dir() and (local / "summary.json").exists():
-        return local
-    dest = Path(out) if out else Path("reports") / run.info.run_id
-    dest.mkdir(parents=True, exist_ok=True)
-    import mlflow.artifacts
+    return run
 
+
+def _from_store(run_id: str | None, out: str | None) -> Path:
+    """The folder to build the report in: the run's output folder when it is still here (and no
+    `out`), else `out` (default reports/RUN_ID) with the run's summary and figures copied in."""
+    store = client()
+    run = _eval_run(store, run_id)
+    rid = run.info.run_id
     try:
-        mlflow.artifacts.download_artifacts(run_id=run.info.run_id, artifact_path="summary.json",
-                                            dst_path=str(dest), tracking_uri=uri)
-        rep = Path(mlflow.artifacts.download_artifacts(run_id=run.info.run_id, artifact_path="report",
-                                                       dst_path=str(dest / ".download"), tracking_uri=uri))
-    except Exception as exc:  # missing artifacts of a failed/foreign run
-        raise HevError(f"run '{run.info.run_id}': stored artifacts incomplete ({exc})") from exc
-    for f in rep.iterdir():
-        if f.suffix == ".png":
+        summary = resolve_run(rid, "summary.json", store.tracking_uri)
+        if out is None and summary.parent == Path(run.data.tags.get("hev.output_dir", "")):
+            return summary.parent  # the run's own output folder
+        figures = resolve_run(rid, "report", store.tracking_uri)
+    except HevError as exc:  # missing artifacts of a failed/foreign run
+        raise HevError(f"run '{rid}': stored artifacts incomplete ({exc})") from exc
+    dest = Path(out) if out else Path("reports") / rid
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in [summary, *(f for f in figures.iterdir() if f.suffix == ".png")]:
+        if f.resolve() != (dest / f.name).resolve():  # out= may be the run's own folder
             shutil.copyfile(f, dest / f.name)
-    shutil.rmtree(dest / ".download", ignore_errors=True)
     return dest
 
 

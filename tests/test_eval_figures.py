@@ -13,9 +13,10 @@ from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.configs.simulate import RuleControllerConfig
 from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import Cycle
+from hevems_cli.dp.soc_correction import DPReference, FuelSocCurve
 from hevems_cli.evaluation import figures as F
 from hevems_cli.evaluation.report import markdown, text_table
-from hevems_cli.evaluation.scoring import SocCorrection, add_pct_of_dp, score
+from hevems_cli.evaluation.scoring import add_pct_of_dp, score
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
 
@@ -54,7 +55,7 @@ def test_every_figure_is_a_png_of_the_intended_size(tiny, tmp_path):
     assert_png(F.reward_figure(curves, tmp_path / "rewards.png"), 11, 4.2)
     assert_png(F.operating_points_figure(pt, tr, tmp_path / "op.png", "tiny"), 3 * 4.6, 3.8)
     s = np.linspace(0.58, 0.62, 5)
-    corr = SocCorrection(0.6, s, 40.0 + 373.0 * (s - 0.6), 456.0)
+    corr = DPReference("tiny", 40.0, 0.6, 0.6, 456.0, FuelSocCurve.from_points(s, 40.0 + 373.0 * (s - 0.6)))
     methods = {n: score(df, steps.distance_m, 0.74, corr, kind="x") for n, df in tr.items()}
     assert_png(F.correction_figure(corr, methods, tmp_path / "corr.png", "tiny"), 8, 4.4)
 
@@ -77,7 +78,7 @@ def test_moving_average_by_hand():
 def test_report_embeds_existing_figures_and_the_table(tiny, tmp_path):
     _, steps, tr = tiny
     s = np.linspace(0.58, 0.62, 5)
-    corr = SocCorrection(0.6, s, 40.0 + 373.0 * (s - 0.6), 456.0)
+    corr = DPReference("tiny", 40.0, 0.6, 0.6, 456.0, FuelSocCurve.from_points(s, 40.0 + 373.0 * (s - 0.6)))
     methods = {n: score(df, steps.distance_m, 0.74, corr, kind=n if n in ("dp", "rule") else "policy")
                for n, df in tr.items()}
     methods["ddpg_expert"].update({"train_wall_s": 7200.0, "episodes": 12, "train_cycle": "cycle1"})

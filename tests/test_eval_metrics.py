@@ -8,7 +8,10 @@ import pytest
 
 from hevems_cli import metrics as M
 from hevems_cli.configs.common import VehicleConfig
-from hevems_cli.evaluation.scoring import SocCorrection, TimedPolicy, add_pct_of_dp, curve_points, score
+from hevems_cli.dp.soc_correction import DPReference, FuelSocCurve, vehicle_g_per_soc
+from hevems_cli.errors import HevError
+from hevems_cli.evaluation.baselines import TimedPolicy
+from hevems_cli.evaluation.scoring import add_pct_of_dp, curve_points, score
 from hevems_cli.model.api import TRAJECTORY_COLUMNS
 
 RHO = 0.74
@@ -31,14 +34,20 @@ def constructed(n: int = 100, fuel_per_step_g: float = 0.5, soc0: float = 0.6, s
     return df
 
 
+def reference(soc0, s, f, g_per_soc=456.0) -> DPReference:
+    """DP's reference of a curve whose point at SoC_0 is DP's own (charge-sustaining) solution."""
+    curve = FuelSocCurve.from_points(s, f)
+    return DPReference("x", curve.fuel_at(soc0), soc0, soc0, g_per_soc, curve, dp_raw_fuel_g=curve.fuel_at(soc0))
+
+
 def linear_curve(soc0=0.6, slope=373.0, f0=300.0):
     s = np.array([0.55, 0.57, 0.59, 0.6, 0.61, 0.63])
-    return SocCorrection(soc0, s, f0 + slope * (s - soc0), equiv_g_per_soc=456.0)
+    return reference(soc0, s, f0 + slope * (s - soc0))
 
 
 def test_fuel_economy_by_hand_on_a_constructed_trajectory():
     df = constructed(n=200, fuel_per_step_g=0.37)  # 74 g over 2 km
-    m = score(df, distance_m=2000.0, fuel_density_kgpl=RHO, corr=linear_curve(), kind="rule")
+    m = score(df, distance_m=2000.0, fuel_density_kgpl=RHO, ref=linear_curve(), kind="rule")
     assert m["fuel_g"] == pytest.approx(74.0)
     # 74 g / 740 g/L = 0.1 L over 2 km -> 5 L/100 km -> 235.215/5 mpg
     assert m["fuel_l_per_100km"] == pytest.approx(5.0)
@@ -51,8 +60,8 @@ def test_fuel_economy_by_hand_on_a_constructed_trajectory():
 
 def test_equivalence_factor_by_hand():
     # 8.1 Ah * 3600 s/h * 200 V = 5.832 MJ per unit SoC; at 30 % and 42.6 kJ/g: 456.3 g
-    assert M.vehicle_g_per_soc(VehicleConfig(), 0.30) == pytest.approx(5.832e6 / (0.3 * 42600.0))
-    assert M.vehicle_g_per_soc(VehicleConfig(), 0.30) == pytest.approx(456.34, abs=0.01)
+    assert vehicle_g_per_soc(VehicleConfig(), 0.30) == pytest.approx(5.832e6 / (0.3 * 42600.0))
+    assert vehicle_g_per_soc(VehicleConfig(), 0.30) == pytest.approx(456.34, abs=0.01)
 
 
 def test_a_policy_ending_at_soc0_gets_no_correction():
@@ -83,22 +92,37 @@ def test_points_on_dp_curve_all_correct_to_f_of_soc0():
     SoC_0 gets a correction of zero. Holds for a curved (convex) F too."""
     s = np.array([0.56, 0.58, 0.6, 0.62, 0.64])
     f = 300.0 + 380.0 * (s - 0.6) + 2000.0 * (s - 0.6) ** 2
-    corr = SocCorrection(0.6, s, f, 456.0)
+    ref = reference(0.6, s, f)
     for si, fi in zip(s, f, strict=True):
-        assert corr.dp(fi, si) == pytest.approx(300.0, abs=1e-9)
-    assert corr.dp(300.0, 0.6) - 300.0 == 0.0
-    assert corr.fuel_at(0.59) == pytest.approx((f[1] + f[2]) / 2)
-    # slope around SoC_0 (central difference over +-0.005 on the linear pieces)
-    assert corr.dp_g_per_soc() == pytest.approx(((f[3] - f[2]) / 0.02 + (f[2] - f[1]) / 0.02) / 2)
+        assert ref.corrected_dp(fi, si) == pytest.approx(300.0, abs=1e-9)
+        assert ref.gap_pct(fi, si) == pytest.approx(0.0, abs=1e-12)
+    assert ref.corrected_dp(300.0, 0.6) - 300.0 == 0.0
+    assert ref.curve.fuel_at(0.59) == pytest.approx((f[1] + f[2]) / 2)
+    # slope at SoC_0: the central difference of the two neighbouring points
+    assert ref.g_per_soc_dp() == pytest.approx((f[3] - f[1]) / 0.04)
+    # ... across the nearest solved point (a pinned solution ends anywhere in its band), one-sided at an end
+    assert ref.curve.slope_at(0.6004) == ref.g_per_soc_dp()
+    assert ref.curve.slope_at(0.56) == pytest.approx((f[1] - f[0]) / 0.02)
+
+
+def test_an_episode_from_another_start_is_corrected_to_its_own_start():
+    ref = linear_curve(slope=373.0)
+    assert ref.corrected(100.0, 0.57, 0.59) == pytest.approx(100.0 + 0.02 * 373.0)
+    assert ref.corrected_equivalence(100.0, 0.57, 0.59) == pytest.approx(100.0 + 0.02 * 456.0)
+    # without a curve, the reference corrects by the constant factor, and trusts only +-span
+    eq = DPReference("x", 300.0, 0.6, 0.6, 456.0)
+    assert eq.method == "equivalence" and eq.g_per_soc_dp() == 456.0
+    assert eq.corrected(100.0, 0.58) == pytest.approx(100.0 + 0.02 * 456.0)
+    assert eq.soc_in_range(0.65, span=0.05) and not eq.soc_in_range(0.66, span=0.05)
+    with pytest.raises(HevError, match="no DP fuel-final-SoC curve"):
+        eq.corrected_dp(100.0, 0.58)
 
 
 def test_curve_drops_infeasible_points_and_needs_two():
-    corr = SocCorrection(0.6, np.array([0.58, 0.6, 0.62]), np.array([np.nan, 300.0, 310.0]), 456.0)
-    assert list(corr.curve_soc) == [0.6, 0.62]
-    from hevems_cli.errors import HevError
-
+    curve = FuelSocCurve.from_points(np.array([0.62, 0.58, 0.6]), np.array([310.0, np.nan, 300.0]))
+    assert list(curve.soc_final) == [0.6, 0.62]
     with pytest.raises(HevError, match="fewer than two"):
-        SocCorrection(0.6, np.array([0.6, 0.62]), np.array([300.0, np.inf]), 456.0)
+        FuelSocCurve.from_points(np.array([0.6, 0.62]), np.array([300.0, np.inf]))
 
 
 def test_pct_of_dp_is_the_ratio_of_corrected_fuels():
@@ -141,3 +165,13 @@ def test_timed_policy_records_each_call():
     assert len(tp.ns) == 5 and len(calls) == 5
     assert tp.mean_us() == pytest.approx(np.mean(tp.ns) / 1000.0)
     assert TimedPolicy(pol).mean_us() is None
+
+
+def test_fuel_units_by_hand():
+    # 740 g of 0.74 kg/L petrol is one litre; 74 g over 2 km is 0.1 L / 2 km = 5 L/100 km
+    assert M.fuel_g_to_l(740.0, 0.74) == pytest.approx(1.0)
+    assert M.fuel_l_to_g(M.fuel_g_to_l(123.4, 0.74), 0.74) == pytest.approx(123.4)
+    assert M.l_per_100km(74.0, 2.0, 0.74) == pytest.approx(5.0)
+    # US MPG: 100 km = 62.137 mi, 5 L = 1.3209 gal -> 47.04 mpg
+    assert M.mpg(5.0) == pytest.approx((100.0 / 1.609344) / (5.0 / 3.785411784), rel=1e-5)
+    assert M.mpg(0.0) == float("inf") and np.isnan(M.l_per_100km(1.0, 0.0, 0.74))

@@ -5,18 +5,23 @@ stage end to end (summary, trajectories, figures, report, MLflow run, bad input)
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
+from hevems_cli.agents.data import CycleRef
 from hevems_cli.cli import app
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
+from hevems_cli.configs.simulate import RuleControllerConfig
+from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp import fuel_vs_final_soc, solve
-from hevems_cli.evaluation.scoring import SocCorrection
+from hevems_cli.dp.soc_correction import DPReference, FuelSocCurve, fuel_soc_table, gap_to_dp_pct
+from hevems_cli.evaluation.scoring import add_pct_of_dp, score
 from hevems_cli.model.api import evaluate_actions, prepare_steps, rollout, trajectory_figures
 from hevems_cli.model.build import build_powertrain
 
@@ -50,25 +55,89 @@ def test_dp_replayed_as_a_policy_reproduces_dp(dp_case):
         assert np.allclose(df["p_engine_w"], dp.trajectory["p_engine_w"])
 
 
-def test_dp_curve_correction_of_dp_itself(dp_case):
+@pytest.fixture(scope="module")
+def curve_case(dp_case):
     pt, steps, p, dp = dp_case
-    curve = fuel_vs_final_soc(pt, steps, p, GRID, [0.58, 0.59, 0.6, 0.61, 0.62], tol=0.001, progress=False)
-    ok = curve[curve["feasible"]]
-    corr = SocCorrection(p.soc_initial, ok["soc_final"].to_numpy(), ok["fuel_g"].to_numpy(), 456.0)
+    table = fuel_vs_final_soc(pt, steps, p, GRID, [0.58, 0.59, 0.6, 0.61, 0.62], tol=0.001, progress=False)
+    return table, FuelSocCurve.from_table(table)
+
+
+def test_dp_curve_correction_of_dp_itself(dp_case, curve_case):
+    pt, steps, p, dp = dp_case
+    ok, curve = curve_case
+    ref = DPReference.from_dp("nycc", dp, p.soc_initial, 456.0, curve)
     # each pinned DP trajectory is a point of the curve: corrected exactly to F(SoC_0), no extra charge
-    f0 = corr.fuel_at(p.soc_initial)
+    f0 = curve.fuel_at(p.soc_initial)
     for s, f in zip(ok["soc_final"], ok["fuel_g"], strict=True):
-        assert corr.dp(f, s) == pytest.approx(f0, abs=1e-9)
+        assert ref.corrected_dp(f, s) == pytest.approx(f0, abs=1e-9)
     # the trajectory pinned at SoC_0 (it ends within +-0.001 of it) is corrected only by its small
     # SoC difference, at most at the curve's steepest slope
     row = ok.loc[(ok["soc_target"] - 0.6).abs().idxmin()]
-    steepest = float(np.max(np.diff(corr.curve_fuel_g) / np.diff(corr.curve_soc)))
+    steepest = float(np.max(np.diff(curve.fuel_g) / np.diff(curve.soc_final)))
     assert abs(row["soc_final"] - 0.6) <= 0.001 + 1e-9
-    assert abs(corr.dp(row["fuel_g"], row["soc_final"]) - row["fuel_g"]) <= abs(row["soc_final"] - 0.6) * steepest
+    assert abs(ref.corrected_dp(row["fuel_g"], row["soc_final"]) - row["fuel_g"]) <= abs(row["soc_final"] - 0.6) * steepest
     # the curve rises with the final SoC (ending fuller costs fuel), and DP's own charge-sustaining
     # solution sits on it up to the grid's interpolation
     assert np.all(np.diff(ok["fuel_g"].to_numpy()) > 0)
-    assert abs(corr.fuel_at(dp.figures["soc_final"]) - dp.figures["fuel_g"]) < 0.01 * dp.figures["fuel_g"]
+    assert abs(curve.fuel_at(dp.figures["soc_final"]) - dp.figures["fuel_g"]) < 0.01 * dp.figures["fuel_g"]
+
+
+def test_dp_reference_of_a_pinned_solution_is_its_own_fuel(dp_case, curve_case):
+    """The corrected fuel of DP's own end point is DP's fuel: the reference of the solution pinned
+    at SoC_0 is the curve's F(SoC_0), and that solution's gap to itself is zero."""
+    pt, steps, p, _ = dp_case
+    _, curve = curve_case
+    pinned = solve(pt, steps, p, replace(GRID, terminal="hard", terminal_tol=0.001))
+    ref = DPReference.from_dp("nycc", pinned, p.soc_initial, 456.0, curve)
+    assert ref.dp_raw_fuel_g == pinned.figures["fuel_g"] and ref.dp_soc_final == pinned.figures["soc_final"]
+    assert ref.corrected(ref.dp_raw_fuel_g, ref.dp_soc_final) == ref.dp_fuel_g
+    assert ref.gap_pct(pinned.figures["fuel_g"], pinned.figures["soc_final"]) == 0.0
+    assert ref.dp_fuel_g == pytest.approx(curve.fuel_at(p.soc_initial), abs=1e-9)
+
+
+def test_slope_is_a_finite_difference_of_independently_solved_dp_points(dp_case, curve_case):
+    pt, steps, p, _ = dp_case
+    _, curve = curve_case
+    lo, hi = (fuel_vs_final_soc(pt, steps, p, GRID, [x], tol=0.001, progress=False).iloc[0] for x in (0.59, 0.61))
+    assert curve.slope_at(0.6) == pytest.approx((hi.fuel_g - lo.fuel_g) / (hi.soc_final - lo.soc_final), rel=1e-9)
+    ref = DPReference("nycc", float("nan"), 0.6, 0.6, 456.0, curve)
+    assert ref.g_per_soc_dp() == curve.slope_at(0.6) > 0
+
+
+def test_train_gap_and_eval_pct_of_dp_agree_on_one_trajectory(dp_case, curve_case):
+    """Training's gap to DP (the trainer's CycleRef) and evaluation's % of DP (scoring) on the same
+    rule-controller trajectory: pct = 100 / (1 + gap / 100), for both correction methods."""
+    pt, steps, p, dp = dp_case
+    _, curve = curve_case
+    rule = rollout(pt, steps, rule_policy(RuleControllerConfig(), steps, pt.pe_max_w), p.soc_initial, p.soc_ref,
+                   p.delta)
+    fig = trajectory_figures(rule, steps.distance_m, 0.74)
+    ref = CycleRef.from_dp("nycc", dp, p.soc_initial, 456.0, curve)
+    methods = {"dp": score(dp.trajectory, steps.distance_m, 0.74, ref, kind="dp"),
+               "rule": score(rule, steps.distance_m, 0.74, ref, kind="rule")}
+    add_pct_of_dp(methods)
+    gap = ref.gap_pct(fig["fuel_g"], fig["soc_final"])
+    assert abs(gap) > 0.1  # a real gap, not the trivial case
+    assert methods["rule"]["pct_of_dp"] == pytest.approx(100.0 / (1.0 + gap / 100.0), rel=1e-12)
+    # the equivalence method: a trainer without a curve against the eval's constant-factor column
+    eq = CycleRef.from_dp("nycc", dp, p.soc_initial, 456.0)
+    gap_eq = eq.gap_pct(fig["fuel_g"], fig["soc_final"])
+    assert methods["rule"]["pct_of_dp_equiv"] == pytest.approx(100.0 / (1.0 + gap_eq / 100.0), rel=1e-12)
+    assert gap_to_dp_pct(methods["rule"]["fuel_corrected_g"], methods["dp"]["fuel_corrected_g"]) == gap
+
+
+def test_curve_cache_returns_what_was_solved(dp_case, tmp_path):
+    V = VehicleConfig
+    pt, steps, p, _ = dp_case
+    grid = replace(GRID, cache=True, cache_dir=str(tmp_path))
+    cycle = short_cycle()
+    first = fuel_soc_table(pt, steps, V(), cycle, p, grid, [0.59, 0.6])
+    (entry,) = tmp_path.glob("fuel_vs_final_soc-*.json")
+    again = fuel_soc_table(pt, steps, V(), cycle, p, grid, [0.59, 0.6])
+    pd.testing.assert_frame_equal(first, again, check_dtype=False)
+    entry.write_text("{ damaged")  # a damaged entry is solved again (the same, bar the timing)
+    solved = fuel_soc_table(pt, steps, V(), cycle, p, grid, [0.59, 0.6])
+    pd.testing.assert_frame_equal(first.drop(columns="kernel_s"), solved.drop(columns="kernel_s"))
 
 
 @pytest.fixture

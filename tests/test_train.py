@@ -257,7 +257,7 @@ def test_training_episodes_start_at_spread_socs_and_are_corrected_from_there(wor
     s0 = curve["soc_initial"].to_numpy()
     assert len(set(s0)) == 4 and np.all(np.abs(s0 - 0.6) <= 0.1)
     # an episode that ends where it started needs no correction: corrected - fuel = F(s0) - F(sN)
-    from hevems_cli.metrics import corrected_fuel_equivalence
+    from hevems_cli.dp.soc_correction import corrected_fuel_equivalence
 
     row = curve.iloc[0]
     same = corrected_fuel_equivalence(row["fuel_g"], row["soc_final"], row["soc_initial"], 1.0)

@@ -4,15 +4,14 @@
   or a named trip of the catalog), or the `cycle` node when the list is empty.
 - Reference: DP (`hevems_cli.dp.solve_cached`, the same cache `hev dp` fills) on each cycle gives
   the fuel the gap is measured against; the SoC correction of a controller's fuel uses DP's
-  fuel-final-SoC curve (`hevems_cli.dp.fuel_vs_final_soc`, kept in the DP cache dir) or the
-  constant equivalence factor of `hevems_cli.metrics`.
+  fuel-final-SoC curve (kept in the DP cache dir) or the constant equivalence factor, both from
+  `hevems_cli.dp.soc_correction`, the code evaluation's % of DP comes from.
 - Expert actions (ddpg_expert): DP's optimal engine power per step (`expert=dp`), or a log's
   engine-power channel (`expert=logged`).
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,54 +19,20 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from hevems_cli import metrics
 from hevems_cli.configs.common import CycleConfig
 from hevems_cli.cycles import Cycle, load_cycle, standard_names
+from hevems_cli.dp.cache import solve_cached
+from hevems_cli.dp.soc_correction import DPReference, FuelSocCurve, fuel_soc_table, vehicle_g_per_soc
 from hevems_cli.env.core import TrainingSet
 from hevems_cli.errors import HevError, InputError
-from hevems_cli.io import sha256_json, write_json_atomic
 from hevems_cli.model.api import CycleSteps, prepare_steps
-from hevems_cli.model.build import build_powertrain, model_hash
+from hevems_cli.model.build import build_powertrain
 from hevems_cli.paths import CONF_DIR
 
-
-@dataclass
-class CycleRef:
-    """DP's reference on one training cycle and the SoC correction used for it."""
-
-    name: str
-    dp_fuel_g: float  # DP's fuel, corrected to SoC_N = SoC_0 like every other figure
-    dp_soc_final: float
-    soc_initial: float
-    g_per_soc: float  # constant equivalence factor (fallback, and the equivalence mode)
-    curve_soc: np.ndarray | None = None  # DP fuel vs final SoC (dp mode)
-    curve_fuel_g: np.ndarray | None = None
-    dp_trajectory: pd.DataFrame | None = field(default=None, repr=False)
-
-    def corrected(self, fuel_g: float, soc_final: float, soc_start: float | None = None) -> float:
-        """Fuel corrected to SoC_N = SoC_0 (an episode that started elsewhere: SoC_N = its start)."""
-        s0 = self.soc_initial if soc_start is None else soc_start
-        if self.curve_soc is not None and len(self.curve_soc) >= 2:
-            return metrics.corrected_fuel_dp(fuel_g, soc_final, s0, self.curve_soc, self.curve_fuel_g)
-        return metrics.corrected_fuel_equivalence(fuel_g, soc_final, s0, self.g_per_soc)
-
-    def g_per_soc_dp(self) -> float:
-        """Least-squares slope of DP's fuel-final-SoC curve (the constant factor without one)."""
-        if self.curve_soc is not None and len(self.curve_soc) >= 2 and np.ptp(self.curve_soc) > 0:
-            return float(np.polyfit(self.curve_soc, self.curve_fuel_g, 1)[0])
-        return self.g_per_soc
-
-    def soc_in_range(self, soc_final: float, span: float = 0.1) -> bool:
-        """Whether the correction interpolates (DP curve) or stays within +-span (equivalence):
-        far outside, the correction is an extrapolation and the gap is not trusted."""
-        if self.curve_soc is not None and len(self.curve_soc) >= 2:
-            return bool(np.min(self.curve_soc) - 1e-9 <= soc_final <= np.max(self.curve_soc) + 1e-9)
-        return abs(soc_final - self.soc_initial) <= span + 1e-9
-
-    def gap_pct(self, fuel_g: float, soc_final: float, soc_start: float | None = None) -> float:
-        if not np.isfinite(self.dp_fuel_g):
-            return float("nan")
-        return metrics.gap_to_dp_pct(self.corrected(fuel_g, soc_final, soc_start), self.dp_fuel_g)
+# DP's reference on a training cycle: `hevems_cli.dp.soc_correction` owns it (the same code gives
+# evaluation's % of DP); the trainer calls corrected, gap_pct, dp_fuel_g, soc_in_range, g_per_soc,
+# g_per_soc_dp, dp_trajectory and name.
+CycleRef = DPReference
 
 
 @dataclass
@@ -126,37 +91,25 @@ def logged_engine_power(cycle: Cycle, channel: str) -> np.ndarray:
     return 0.5 * (p[:-1] + p[1:])
 
 
-def _curve(cfg, pt, cycle: Cycle, steps: CycleSteps) -> tuple[np.ndarray, np.ndarray]:
-    """DP's optimal fuel at several final SoCs around SoC_0, cached next to DP's own cache."""
-    from hevems_cli.dp import fuel_vs_final_soc
-
+def _curve(cfg, pt, cycle: Cycle, steps: CycleSteps) -> FuelSocCurve | None:
+    """DP's fuel-final-SoC curve over SoC_0 +- train.soc_correction_span (None when DP reaches fewer
+    than two of the targets: the equivalence factor then corrects)."""
     t = cfg.train
     s0 = float(cfg.problem.soc_initial)
-    targets = [round(s0 + x, 6) for x in np.linspace(-t.soc_correction_span, t.soc_correction_span,
-                                                     t.soc_correction_points)]
-    key = sha256_json({"model": model_hash(cfg.vehicle), "cycle": cycle.content_hash(),
-                       "problem": OmegaConf.to_container(OmegaConf.structured(cfg.problem)),
-                       "dp": OmegaConf.to_container(OmegaConf.structured(cfg.dp)), "targets": targets})[:20]
-    path = Path(cfg.dp.cache_dir) / f"fuel_vs_final_soc-{key}.json"
-    if cfg.dp.cache and path.exists():
-        d = json.loads(path.read_text())
-        return np.asarray(d["soc_final"], float), np.asarray(d["fuel_g"], float)
-    df = fuel_vs_final_soc(pt, steps, cfg.problem, cfg.dp, targets, progress=False)
-    ok = df[df["feasible"]]
-    soc, fuel = ok["soc_final"].to_numpy(float), ok["fuel_g"].to_numpy(float)
-    if cfg.dp.cache:
-        write_json_atomic(path, {"cycle": cycle.name, "soc_final": soc.tolist(), "fuel_g": fuel.tolist()})
-    return soc, fuel
+    targets = s0 + np.linspace(-t.soc_correction_span, t.soc_correction_span, t.soc_correction_points)
+    table = fuel_soc_table(pt, steps, cfg.vehicle, cycle, cfg.problem, cfg.dp, targets)
+    try:
+        return FuelSocCurve.from_table(table)
+    except HevError:
+        return None
 
 
 def build_training_data(cfg, need_expert: bool) -> TrainingData:
     """Cycles, DP references and (if `need_expert`) expert actions for a train config."""
-    from hevems_cli.dp import solve_cached
-
     pt = build_powertrain(cfg.vehicle)
     cycles = training_cycles(cfg)
     steps = [prepare_steps(pt, c, cfg.problem.trace_miss) for c in cycles]
-    g_per_soc = metrics.vehicle_g_per_soc(cfg.vehicle)
+    g_per_soc = vehicle_g_per_soc(cfg.vehicle)
     s0 = float(cfg.problem.soc_initial)
     if cfg.train.soc_correction not in ("dp", "equivalence"):
         raise HevError(f"train.soc_correction: '{cfg.train.soc_correction}' is not one of dp, equivalence")
@@ -165,12 +118,8 @@ def build_training_data(cfg, need_expert: bool) -> TrainingData:
     refs, experts = [], []
     for cycle, st in zip(cycles, steps, strict=True):
         res = solve_cached(cfg.vehicle, cycle, cfg.problem, cfg.dp, cfg.dp.cache_dir)
-        ref = CycleRef(cycle.name, float("nan"), float(res.figures["soc_final"]), s0, g_per_soc,
-                       dp_trajectory=res.trajectory)
-        if cfg.train.soc_correction == "dp":
-            ref.curve_soc, ref.curve_fuel_g = _curve(cfg, pt, cycle, st)
-        ref.dp_fuel_g = ref.corrected(float(res.figures["fuel_g"]), ref.dp_soc_final)
-        refs.append(ref)
+        curve = _curve(cfg, pt, cycle, st) if cfg.train.soc_correction == "dp" else None
+        refs.append(DPReference.from_dp(cycle.name, res, s0, g_per_soc, curve))
         if need_expert:
             if cfg.expert.source == "dp":
                 experts.append(np.asarray(res.pe_w, float))

@@ -234,23 +234,3 @@ def fuel_vs_final_soc(pt: Powertrain, steps: CycleSteps, problem, dp_cfg, soc_fi
                      "kernel_s": r.kernel_s, "feasible": True})
     return pd.DataFrame(rows)
 
-
-def tradeoff_slope(df: pd.DataFrame) -> float:
-    """Least-squares d(fuel_g)/d(soc_final) in g per unit SoC over the feasible rows (NaN if < 2)."""
-    ok = df[df["feasible"]]
-    if len(ok) < 2 or np.ptp(ok["soc_final"].to_numpy()) <= 0.0:
-        return float("nan")
-    return float(np.polyfit(ok["soc_final"].to_numpy(), ok["fuel_g"].to_numpy(), 1)[0])
-
-
-def fuel_at_final_soc(df: pd.DataFrame, soc_final: float) -> float:
-    """DP's optimal fuel at a final SoC, linear between the trade-off points (extrapolated by the slope)."""
-    ok = df[df["feasible"]].sort_values("soc_final")
-    x, y = ok["soc_final"].to_numpy(), ok["fuel_g"].to_numpy()
-    if len(x) == 0:
-        return float("nan")
-    if x[0] <= soc_final <= x[-1]:
-        return float(np.interp(soc_final, x, y))
-    slope = tradeoff_slope(df)
-    end = 0 if soc_final < x[0] else -1
-    return float(y[end] + slope * (soc_final - x[end]))

@@ -8,13 +8,16 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from cycler import cycler
 
-from hevems_cli.evaluation.scoring import engine_bsfc_mean_gpkwh as engine_bsfc
+from hevems_cli.dp.soc_correction import DPReference
+from hevems_cli.evaluation.baselines import BASELINES
+from hevems_cli.evaluation.scoring import engine_bsfc_mean_gpkwh
+from hevems_cli.model.build import RPM
 from hevems_cli.plots import _save, plot_power_split, plot_soc, plt
 
-RPM = 2.0 * np.pi / 60.0
-# one colour per method everywhere (DP black, rule grey)
-_FIXED = {"dp": "black", "rule": "0.45"}
+# one colour per method everywhere: each baseline its own (DP black, rule grey), policies in turn
+_FIXED = {b.name: b.colour for b in BASELINES.values()}
 _CYCLE = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive"]
 
 
@@ -32,8 +35,6 @@ def colours(names) -> dict[str, str]:
 def _same_colours(names, all_names=None):
     """`hevems_cli.plots` draws with the colour cycle: make it follow `colours`, so a method has one
     colour in every figure."""
-    from cycler import cycler
-
     col = colours(all_names or names)
     return plt.rc_context({"axes.prop_cycle": cycler(color=[col[n] for n in names])})
 
@@ -156,7 +157,7 @@ def operating_points_figure(pt, trajectories: dict[str, pd.DataFrame], path: Pat
         ax.plot(wm / RPM, tm, color="k", lw=1.2, label="max torque")
         ax.plot(wl / RPM, tl, color="tab:red", lw=0.7, alpha=0.7, label="optimal operating line")
         on = df["p_engine_w"].to_numpy(float) > 0
-        bsfc_mean = engine_bsfc(df)
+        bsfc_mean = engine_bsfc_mean_gpkwh(df)
         lab = f"{name}: {int(on.sum())} s on" + (f", {bsfc_mean:.0f} g/kWh mean" if bsfc_mean else "")
         ax.scatter(df["engine_speed_radps"].to_numpy(float)[on] / RPM, df["engine_torque_nm"].to_numpy(float)[on],
                    s=16, alpha=0.35, color=col[name], edgecolors="none", zorder=3, label=lab)
@@ -174,20 +175,20 @@ def operating_points_figure(pt, trajectories: dict[str, pd.DataFrame], path: Pat
     return _save(fig, path)
 
 
-def correction_figure(corr, methods: dict[str, dict], path: Path, cycle: str) -> Path:
+def correction_figure(ref: DPReference, methods: dict[str, dict], path: Path, cycle: str) -> Path:
     """DP's fuel-final-SoC curve, the constant-factor line through F(SoC_0), and each method's
     (final SoC, fuel): the two SoC corrections at a glance."""
     fig, ax = plt.subplots(figsize=(8, 4.4))
-    s, f = corr.curve_soc, corr.curve_fuel_g
+    s, f = ref.curve.soc_final, ref.curve.fuel_g
     ax.plot(s, f, "k-o", ms=3.5, lw=1.3, label="DP optimum with final SoC pinned, F(SoC_N)")
-    f0 = corr.fuel_at(corr.soc_initial)
+    f0 = ref.curve.fuel_at(ref.soc_initial)
     xs = np.array([s[0], s[-1]])
-    ax.plot(xs, f0 + (xs - corr.soc_initial) * corr.equiv_g_per_soc, color="tab:red", ls="--", lw=1.1,
-            label=f"constant factor {corr.equiv_g_per_soc:.0f} g/SoC through F(SoC_0)")
+    ax.plot(xs, f0 + (xs - ref.soc_initial) * ref.g_per_soc, color="tab:red", ls="--", lw=1.1,
+            label=f"constant factor {ref.g_per_soc:.0f} g/SoC through F(SoC_0)")
     col = colours(methods)
     for name, m in methods.items():
         ax.scatter([m["soc_final"]], [m["fuel_g"]], color=col[name], s=36, zorder=3, label=f"{name} (as driven)")
-    ax.axvline(corr.soc_initial, color="0.5", lw=0.8, ls=":")
+    ax.axvline(ref.soc_initial, color="0.5", lw=0.8, ls=":")
     ax.set_xlabel("final SoC [-]")
     ax.set_ylabel("fuel over the cycle [g]")
     ax.grid(alpha=0.3)

@@ -14,8 +14,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
+from hevems_cli.agents import load_policy
 from hevems_cli.errors import HevError
+from hevems_cli.evaluation.baselines import BASELINES
+from hevems_cli.tracking import resolve_run
 
 # learning-curve metric of a train run (total reward per episode, step = episode), most likely first
 REWARD_KEYS = ("train/total_reward", "total_reward", "episode_reward", "reward_total")
@@ -60,13 +64,13 @@ def _agent_of_run(run) -> str | None:
 
 def _policy_dir(path: Path) -> Path | None:
     """The policy folder a user path points at (train output dir, policy dir, or a file in it)."""
-    if path.is_file():
-        path = path.parent
-    if (path / "policy").is_dir():
-        return path / "policy"
-    if (path / "policy.json").exists() or (path / "actor.pt").exists():
-        return path
-    return None
+    folder = path.parent if path.is_file() else path
+    if (folder / "policy.json").exists():  # a policy folder under any name
+        return folder
+    try:
+        return resolve_run(path, "policy")
+    except HevError:
+        return None
 
 
 def _read_json(path: Path) -> dict:
@@ -79,8 +83,6 @@ def _read_json(path: Path) -> dict:
 def _learning_curve_file(train_dir: Path | None) -> tuple[np.ndarray, np.ndarray] | None:
     if train_dir is None:
         return None
-    import pandas as pd
-
     for name in LEARNING_CURVE_FILES:
         f = train_dir / name
         if not f.exists():
@@ -120,15 +122,24 @@ def _from_summary(src: PolicySource, summary: dict) -> None:
             src.info[key] = summary[key]
 
 
+def _run_summary(run, uri: str) -> tuple[dict, Path | None]:
+    """A train run's summary.json (from its output dir, else the store) and the folder it is in
+    (the output dir, with the learning curve, when it is still on this machine)."""
+    try:
+        path = resolve_run(run.info.run_id, "summary.json", uri)
+    except HevError:  # a run without one (failed early, or stored elsewhere): metrics only
+        return {}, None
+    return _read_json(path), path.parent
+
+
 def _from_run(client, run, spec: str) -> PolicySource:
     agent = _agent_of_run(run)
     if agent is None:
         raise HevError(f"eval.runs: run '{spec}' names no agent (tag 'agent' or param 'agent.name'); "
                        "is it a train run?")
-    out = run.data.tags.get("hev.output_dir")
-    train_dir = Path(out) if out and Path(out).is_dir() else None
-    pdir = _policy_dir(train_dir) if train_dir else None
-    src = PolicySource(name=agent, agent=agent, ref=str(pdir) if pdir else run.info.run_id,
+    uri = client.tracking_uri
+    summary, train_dir = _run_summary(run, uri)
+    src = PolicySource(name=agent, agent=agent, ref=str(resolve_run(run.info.run_id, "policy", uri)),
                        run_id=run.info.run_id, train_dir=train_dir,
                        train_cycle=run.data.tags.get("hev.training_cycles") or run.data.params.get("cycle.name"))
     m = run.data.metrics
@@ -138,8 +149,7 @@ def _from_run(client, run, spec: str) -> PolicySource:
     for key in CONVERGENCE_KEYS:
         if key in m:
             src.info[key] = m[key]
-    if train_dir is not None:
-        _from_summary(src, _read_json(train_dir / "summary.json"))
+    _from_summary(src, summary)
     src.reward_curve = _reward_history(client, run) or _learning_curve_file(train_dir)
     return src
 
@@ -161,65 +171,75 @@ def _from_path(pdir: Path, spec: str) -> PolicySource:
 _RUN_ID = re.compile(r"^[0-9a-f]{32}$")
 
 
+def _source_of_path(spec: str, p: Path, client) -> PolicySource:
+    pdir = _policy_dir(p)
+    if pdir is None:
+        raise HevError(f"eval.runs: '{spec}' holds no policy (expected policy/ with policy.json and actor.pt)")
+    src = _from_path(pdir, spec)
+    if src.run_id and client is not None:  # learning curve from its run, when stored
+        try:
+            run = client.get_run(src.run_id)
+            src.reward_curve = _reward_history(client, run) or src.reward_curve
+        except Exception:  # a run from another store: the folder suffices
+            pass
+    return src
+
+
+def _source_of_run_id(spec: str, client) -> PolicySource:
+    if not _RUN_ID.match(spec):
+        raise HevError(f"eval.runs: '{spec}' is neither an existing path nor an MLflow run id")
+    if client is None:
+        raise HevError(f"eval.runs: run id '{spec}' needs tracking (tracking.enabled=true)")
+    try:
+        run = client.get_run(spec)
+    except Exception as exc:  # MlflowException: not in this store
+        raise HevError(f"eval.runs: no run '{spec}' in the tracking store") from exc
+    if run.data.tags.get("hev.stage") not in (None, "train"):
+        raise HevError(f"eval.runs: run '{spec}' is a '{run.data.tags['hev.stage']}' run, not a train run")
+    return _from_run(client, run, spec)
+
+
+def _latest_per_agent(client, train_experiment: str, agents: list[str] | None) -> list[PolicySource]:
+    exp = client.get_experiment_by_name(train_experiment)
+    if exp is None:
+        return []
+    runs = client.search_runs([exp.experiment_id], filter_string="attributes.status = 'FINISHED'",
+                              order_by=["attributes.start_time DESC"], max_results=1000)
+    sources, seen = [], set()
+    for run in runs:
+        agent = _agent_of_run(run)
+        if agent is None or agent in seen or (agents and agent not in agents):
+            continue
+        seen.add(agent)
+        sources.append(_from_run(client, run, run.info.run_id))
+    return sources
+
+
+def _unique_names(sources: list[PolicySource]) -> None:
+    """`agent`, or `agent-<run id prefix>` for an agent given twice or named like a baseline."""
+    count: dict[str, int] = {}
+    for s in sources:
+        count[s.name] = count.get(s.name, 0) + 1
+    for s in sources:
+        if count[s.name] > 1 or s.name in BASELINES:
+            s.name = f"{s.agent}-{(s.run_id or Path(s.ref).parent.name)[:8]}"
+    if len({s.name for s in sources}) != len(sources):
+        raise HevError("eval.runs: the same policy is named twice")
+
+
 def resolve_sources(specs: list[str], client, train_experiment: str, agents: list[str] | None = None
                     ) -> list[PolicySource]:
     """The policies to evaluate; unique method names (`agent`, then `agent-<run id prefix>`)."""
     sources: list[PolicySource] = []
-    if specs:
-        for spec in specs:
-            spec = str(spec)
-            p = Path(spec).expanduser()
-            if p.exists():
-                pdir = _policy_dir(p)
-                if pdir is None:
-                    raise HevError(f"eval.runs: '{spec}' holds no policy (expected policy/ with policy.json "
-                                   "and actor.pt)")
-                src = _from_path(pdir, spec)
-                if src.run_id and client is not None:  # learning curve from its run, when stored
-                    try:
-                        run = client.get_run(src.run_id)
-                        src.reward_curve = _reward_history(client, run) or src.reward_curve
-                    except Exception:  # a run from another store: the folder suffices
-                        pass
-                sources.append(src)
-                continue
-            if not _RUN_ID.match(spec):
-                raise HevError(f"eval.runs: '{spec}' is neither an existing path nor an MLflow run id")
-            if client is None:
-                raise HevError(f"eval.runs: run id '{spec}' needs tracking (tracking.enabled=true)")
-            try:
-                run = client.get_run(spec)
-            except Exception as exc:  # MlflowException: not in this store
-                raise HevError(f"eval.runs: no run '{spec}' in the tracking store") from exc
-            if run.data.tags.get("hev.stage") not in (None, "train"):
-                raise HevError(f"eval.runs: run '{spec}' is a '{run.data.tags['hev.stage']}' run, not a train run")
-            sources.append(_from_run(client, run, spec))
-    elif client is not None:
-        exp = client.get_experiment_by_name(train_experiment)
-        if exp is not None:
-            runs = client.search_runs([exp.experiment_id], filter_string="attributes.status = 'FINISHED'",
-                                      order_by=["attributes.start_time DESC"], max_results=1000)
-            seen: set[str] = set()
-            for run in runs:
-                agent = _agent_of_run(run)
-                if agent is None or agent in seen or (agents and agent not in agents):
-                    continue
-                seen.add(agent)
-                sources.append(_from_run(client, run, run.info.run_id))
-    names: dict[str, int] = {}
-    for s in sources:
-        names[s.name] = names.get(s.name, 0) + 1
-    for s in sources:
-        if names[s.name] > 1 or s.name in ("dp", "rule"):
-            tag = (s.run_id or Path(s.ref).parent.name)[:8]
-            s.name = f"{s.agent}-{tag}"
-    if len({s.name for s in sources}) != len(sources):
-        raise HevError("eval.runs: the same policy is named twice")
+    for spec in map(str, specs):
+        p = Path(spec).expanduser()
+        sources.append(_source_of_path(spec, p, client) if p.exists() else _source_of_run_id(spec, client))
+    if not specs and client is not None:
+        sources = _latest_per_agent(client, train_experiment, agents)
+    _unique_names(sources)
     return sources
 
 
 def load(src: PolicySource):
     """The `hevems_cli.agents.Policy` of a source."""
-    from hevems_cli.agents import load_policy
-
     return load_policy(src.ref)

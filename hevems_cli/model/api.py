@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
+from hevems_cli import metrics
 from hevems_cli.cycles import Cycle
 from hevems_cli.errors import InfeasibleCycleError
 from hevems_cli.model import powertrain as K
@@ -214,11 +215,11 @@ def trajectory_figures(df: pd.DataFrame, distance_m: float, fuel_density_kgpl: f
     """Headline figures of a trajectory: fuel g, L/100 km, US MPG, final SoC, cost."""
     fuel_g = float(df["fuel_g"].sum())
     dist_km = distance_m / 1000.0
-    l_per_100km = fuel_g / (fuel_density_kgpl * 1000.0) / dist_km * 100.0 if dist_km > 0 else float("nan")
+    l_per_100km = metrics.l_per_100km(fuel_g, dist_km, fuel_density_kgpl)
     return {
         "fuel_g": fuel_g,
         "fuel_l_per_100km": l_per_100km,
-        "mpg": 235.215 / l_per_100km if l_per_100km > 0 else float("inf"),
+        "mpg": metrics.mpg(l_per_100km),
         "soc_final": float(df["soc_next"].iloc[-1]),
         "cost_total": float(df["cost"].sum()),
         "distance_km": dist_km,
