@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from hevems_cli.agents import load_policy
 from hevems_cli.errors import HevError
 from hevems_cli.io import sha256_file, write_json_atomic
 
@@ -224,9 +225,8 @@ def export_policy(policy, out_dir: Path, source: str = "", onnx: bool = True) ->
 
 
 def main(run_id: str, out: str | None = None) -> None:
-    """`hev export RUN_ID [--out DIR]`: RUN_ID an MLflow train run id or a policy folder."""
-    from hevems_cli.agents import load_policy
-
+    """`hev export RUN_ID [--out DIR]`: RUN_ID an MLflow train run id or a policy folder (resolved by
+    `load_policy` through `hevems_cli.tracking.resolve_run`)."""
     try:
         policy = load_policy(run_id)
         name = Path(run_id).name if Path(run_id).exists() else run_id

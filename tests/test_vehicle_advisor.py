@@ -16,8 +16,8 @@ from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.configs.simulate import RuleControllerConfig
 from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import Cycle
-from hevems_cli.errors import InputError
 from hevems_cli.dp.soc_correction import equivalence_g_per_soc
+from hevems_cli.errors import InputError
 from hevems_cli.model import api
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.build import build_powertrain
