@@ -68,8 +68,10 @@ def resolve_run(ref: str | Path, artifact_path: str, uri: str | None = None) -> 
     except Exception as exc:  # mlflow raises its own exception types for unknown ids
         raise HevError(f"{ref}: neither a local folder nor a run id in the tracking store {store}") from exc
     out = run.data.tags.get("hev.output_dir")
-    if out and (Path(out) / artifact_path).exists():
-        return Path(out) / artifact_path
+    local = Path(out) / artifact_path if out else None
+    # an emptied folder left behind is not the artifact: the store still has it
+    if local is not None and (local.is_file() or (local.is_dir() and any(local.iterdir()))):
+        return local
     import mlflow.artifacts
 
     try:

@@ -110,3 +110,33 @@ def test_a_folder_without_a_policy_and_a_non_train_run(store):
     other = client.create_run(client.create_experiment(name + "-dp"), tags={"hev.stage": "dp"}).info.run_id
     with pytest.raises(HevError, match="not a train run"):
         resolve_sources([other], client, name)
+
+
+def test_resolve_run_from_a_file_a_folder_a_run_and_an_emptied_output_dir(store):
+    from hevems_cli.tracking import resolve_run
+
+    client, exp, wd, _ = store
+    folder = _policy(wd / "r", "ddpg")
+    rid = _train_run(client, exp, folder, "ddpg")
+    client.log_artifacts(rid, str(folder / "policy"), "policy")
+    assert resolve_run(folder / "policy" / "actor.pt", "policy") == folder / "policy"  # a file in it
+    assert resolve_run(folder, "policy") == folder / "policy"
+    assert resolve_run(rid, "policy", client.tracking_uri) == folder / "policy"  # still on this machine
+    for f in (folder / "policy").iterdir():
+        f.unlink()
+    got = resolve_run(rid, "policy", client.tracking_uri)  # an emptied folder: the store's copy
+    assert got != folder / "policy" and json.loads((got / "policy.json").read_text())["agent"] == "ddpg"
+    with pytest.raises(HevError, match="no policy.json in that folder"):  # it was removed above
+        resolve_run(wd / "r" / "summary.json", "policy.json")
+
+
+def test_a_policy_named_like_a_baseline_is_renamed(store):
+    from hevems_cli.evaluation.baselines import BASELINES
+    from hevems_cli.evaluation.figures import colours
+
+    client, _, wd, name = store
+    (src,) = resolve_sources([str(_policy(wd / "x", "rule"))], client, name)
+    assert src.name == "rule-x" and src.agent == "rule"
+    # each baseline keeps its registry colour, policies take the cycle in turn
+    col = colours([*BASELINES, "ddpg"])
+    assert all(col[b.name] == b.colour for b in BASELINES.values()) and col["ddpg"] == "tab:blue"
