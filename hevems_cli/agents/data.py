@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from omegaconf import OmegaConf
 
 from hevems_cli import cycles
 from hevems_cli.cycles import Cycle, load_cycle
