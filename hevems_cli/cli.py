@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import importlib
-import os
 import subprocess
 import sys
 
 import typer
+
+from hevems_cli.catalog import list_trips, resolve_named_trip
+from hevems_cli.cycles import Cycle, standard_names
+from hevems_cli.errors import HevError
+from hevems_cli.tracking import tracking_uri
+from pipelines import report as report_stage
+from pipelines import runs as runs_stage
+from pipelines.runner import run_hydra
 
 app = typer.Typer(
     help="hev: energy management of power-split hybrid electric vehicles "
@@ -22,8 +29,6 @@ HYDRA_ARGS = {"allow_extra_args": True, "ignore_unknown_options": True, "help_op
 
 def _stage(name: str, help_text: str):
     def command(ctx: typer.Context) -> None:
-        from hevems_cli.stage import run_hydra
-
         run_hydra(name, list(ctx.args))
 
     command.__doc__ = help_text
@@ -39,8 +44,6 @@ _stage("train", "Train DDPG, expert-guided DDPG or DQL (Hydra sweeps with -m).")
 @app.command("eval", context_settings=HYDRA_ARGS,
              help="Evaluate trained policies, DP and the rule baseline on CYCLE; figures and Table 3.")
 def eval_(ctx: typer.Context) -> None:
-    from hevems_cli.stage import run_hydra
-
     args = list(ctx.args)
     if args and not args[0].startswith("-") and "=" not in args[0]:
         args = [f"cycle={args[0]}", *args[1:]]
@@ -57,37 +60,22 @@ def cycles_list(ctx: typer.Context,
     """List the shipped standard cycles and the ingested trips."""
     if ctx.invoked_subcommand is not None:
         return
-    from hevems_cli.cycles import Cycle, standard_names
-
     print(f"{'name':<24} {'samples':>8} {'duration_s':>11} {'distance_km':>12} {'max_kmh':>8}  kind")
     for name in standard_names():
         i = Cycle.standard(name).info()
         print(f"{name:<24} {i['samples']:>8} {i['duration_s']:>11.0f} {i['distance_km']:>12.3f} "
               f"{i['max_speed_kmh']:>8.1f}  standard")
-    try:
-        from hevems_cli.catalog import list_trips
-
-        for row in list_trips(catalog_dir):
-            print(f"{row['name']:<24} {row['samples']:>8} {row['duration_s']:>11.0f} "
-                  f"{row['distance_km']:>12.3f} {row['max_speed_kmh']:>8.1f}  {row['kind']}")
-    except ImportError:
-        pass
+    for row in list_trips(catalog_dir):
+        print(f"{row['name']:<24} {row['samples']:>8} {row['duration_s']:>11.0f} "
+              f"{row['distance_km']:>12.3f} {row['max_speed_kmh']:>8.1f}  {row['kind']}")
 
 
 @cycles_app.command("show")
 def cycles_show(name: str, catalog_dir: str = typer.Option("data/catalog")) -> None:
     """Figures and provenance of one cycle (standard name, named trip or trip id)."""
-    from hevems_cli.cycles import Cycle, standard_names
-    from hevems_cli.errors import HevError
-
     try:
-        if name in standard_names():
-            cyc = Cycle.standard(name)
-        else:
-            from hevems_cli.catalog import resolve_named_trip
-
-            cyc = resolve_named_trip(name, catalog_dir)
-    except (HevError, ImportError) as exc:
+        cyc = Cycle.standard(name) if name in standard_names() else resolve_named_trip(name, catalog_dir)
+    except HevError as exc:
         print(f"hev cycles: error: {exc}", file=sys.stderr)
         raise typer.Exit(2) from exc
     info = cyc.info()
@@ -103,8 +91,6 @@ def cycles_show(name: str, catalog_dir: str = typer.Option("data/catalog")) -> N
 def ui(port: int = typer.Option(5000, help="port of the MLflow UI"),
        host: str = typer.Option("127.0.0.1")) -> None:
     """Start the MLflow UI on the local tracking store."""
-    from hevems_cli.tracking import tracking_uri
-
     uri = tracking_uri()
     print(f"MLflow UI on http://{host}:{port} for {uri}")
     raise typer.Exit(subprocess.call([sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri,
@@ -118,6 +104,8 @@ app.add_typer(bench_app, name="bench")
 def _bench(name: str, help_text: str):
     def command(json_path: str = typer.Option(None, "--json", help="also write the figures to FILE"),
                 quick: bool = typer.Option(False, "--quick", help="a smaller, faster variant")) -> None:
+        # by name, on demand: the benchmarks import torch and the DP kernel (~1-3 s), which no
+        # other command should pay for
         module = importlib.import_module(f"hevems_cli.bench.{name}")
         module.main(json_path=json_path, quick=quick)
 
@@ -132,20 +120,22 @@ _bench("eval", "Per-step decision latency of exported policies.")
 
 @app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")
 def report(ctx: typer.Context) -> None:
-    module = importlib.import_module("pipelines.report")
-    module.cli(list(ctx.args))
+    report_stage.cli(list(ctx.args))
+
+
+@app.command("runs")
+def runs(repair: bool = typer.Option(False, "--repair", help="mark the orphaned runs KILLED")) -> None:
+    """List MLflow runs still RUNNING and whether their process is alive; --repair marks those
+    whose process is gone (a killed job) KILLED."""
+    raise typer.Exit(runs_stage.main(repair))
 
 
 @app.command("export")
 def export(run_id: str, out: str = typer.Option(None, help="output folder (default exports/RUN_ID)")) -> None:
     """Export a trained actor as TorchScript (and ONNX) with its normalisation baked in."""
+    # on demand: export imports torch (~1.5 s)
     module = importlib.import_module("hevems_cli.export")
     module.main(run_id, out)
-
-
-def main() -> None:  # pragma: no cover
-    os.environ.setdefault("HYDRA_FULL_ERROR", "0")
-    app()
 
 
 if __name__ == "__main__":  # pragma: no cover

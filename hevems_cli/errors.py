@@ -1,5 +1,7 @@
 """Errors a user can act on: each prints as one line naming the file, field and value."""
 
+import signal
+
 
 class HevError(Exception):
     """Base class: bad input or an impossible request. The CLI prints `hev STAGE: error: MSG`."""
@@ -24,3 +26,25 @@ class InfeasibleCycleError(HevError):
             f"cycle '{cycle}' is infeasible for this powertrain at {len(rows)} step(s): {shown}{more}; "
             "set problem.trace_miss=true to clip the demand and count the misses"
         )
+
+
+class StageInterrupted(BaseException):
+    """SIGTERM/SIGINT arrived while a stage ran (raised by the stage runner's signal handler).
+
+    A `BaseException`, like `KeyboardInterrupt`, so that `except Exception` in library code does
+    not swallow it; code that holds state worth keeping (a training loop) catches it, saves a
+    checkpoint and re-raises. The runner marks the MLflow run KILLED and exits `exit_code`.
+    """
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        self.exit_code = 128 + signum
+        name = _signal_name(signum)
+        super().__init__(f"interrupted by {name}")
+
+
+def _signal_name(signum: int) -> str:
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"

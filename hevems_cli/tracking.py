@@ -7,7 +7,12 @@
   content hashes.
 - A multirun: `MultirunParentCallback` creates the store, the experiment and one parent run before
   any job starts (parallel jobs on SQLite must not race to create them); each job is a child.
-  A job that raises is marked FAILED and the sweep goes on.
+  A job that raises is marked FAILED and the sweep goes on; one interrupted by SIGTERM/SIGINT
+  (`StageInterrupted`) is marked KILLED.
+- Every run is tagged with the host and pid of its process (`hev.host`, `hev.pid`,
+  `hev.pid_start`), so that `orphaned_runs` can find runs left RUNNING by a process that died.
+- `check_store` probes the store before a run starts: an unreachable server or an unusable SQLite
+  file fails in seconds, in one line, instead of MLflow's minutes of retries and a traceback.
 """
 
 from __future__ import annotations
@@ -15,17 +20,25 @@ from __future__ import annotations
 import logging
 import math
 import os
+import socket
+import sqlite3
 import time
 from contextlib import contextmanager
 from pathlib import Path
+from urllib.parse import urlparse
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from hevems_cli.errors import HevError
+from hevems_cli.errors import HevError, StageInterrupted
 
 log = logging.getLogger(__name__)
 PARENT_FILE = ".mlflow_parent_run"
+PROBE_TIMEOUT_S = 3.0
+# MLflow's own defaults retry a dead HTTP server for minutes; a stage should fail soon instead
+HTTP_ENV_DEFAULTS = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
+                     "MLFLOW_HTTP_REQUEST_TIMEOUT": "20"}
+WHAT_TO_DO = "fix MLFLOW_TRACKING_URI (or tracking.uri), or set tracking.enabled=false"
 
 
 def tracking_uri(explicit: str | None = None) -> str:
@@ -74,6 +87,111 @@ def resolve_run(ref: str | Path, artifact_path: str, uri: str | None = None) -> 
                                                         tracking_uri=store))
     except Exception as exc:  # missing artifact of a failed or foreign run
         raise HevError(f"run {ref}: has no artifact {artifact_path}") from exc
+
+
+def check_store(uri: str | None = None) -> None:
+    """Fail fast, in one line, when the store cannot take a run: an HTTP server that does not
+    answer, a SQLite file that is corrupt, locked or read-only, a folder we cannot write in."""
+    store = tracking_uri(uri)
+    scheme = urlparse(store).scheme
+    if scheme in ("http", "https"):
+        for key, value in HTTP_ENV_DEFAULTS.items():
+            os.environ.setdefault(key, value)
+        _probe_http(store)
+    elif scheme == "sqlite":
+        _probe_sqlite(store)
+
+
+def _probe_http(store: str) -> None:
+    url = urlparse(store)
+    port = url.port or (443 if url.scheme == "https" else 80)
+    try:
+        socket.create_connection((url.hostname, port), timeout=PROBE_TIMEOUT_S).close()
+    except OSError as exc:
+        raise HevError(f"tracking server {store} is unreachable ({exc.strerror or exc}); {WHAT_TO_DO}") from exc
+
+
+def _sqlite_path(store: str) -> Path | None:
+    """The file of a `sqlite:///PATH` URI (None for an in-memory database)."""
+    path = store[len("sqlite:///"):] if store.startswith("sqlite:///") else ""
+    return Path(path) if path and path != ":memory:" else None
+
+
+def _probe_sqlite(store: str) -> None:
+    path = _sqlite_path(store)
+    if path is None:
+        return
+    if not path.exists():
+        folder = path.parent
+        if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+            raise HevError(f"tracking store {store}: cannot create the database in {folder}; {WHAT_TO_DO}")
+        return
+    if not os.access(path, os.R_OK | os.W_OK):
+        raise HevError(f"tracking store {store}: the database file is not writable; {WHAT_TO_DO}")
+    try:
+        con = sqlite3.connect(path, timeout=PROBE_TIMEOUT_S)
+        try:
+            con.execute("PRAGMA schema_version").fetchone()
+            con.execute("BEGIN IMMEDIATE")  # needs the write lock: fails on a locked or read-only file
+            con.rollback()
+        finally:
+            con.close()
+    except sqlite3.Error as exc:
+        raise HevError(f"tracking store {store}: {exc}; {WHAT_TO_DO}") from exc
+
+
+def _store_error(store: str, exc: BaseException, doing: str) -> HevError:
+    first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+    return HevError(f"tracking store {store}: {doing} failed ({type(exc).__name__}: {first}); {WHAT_TO_DO}")
+
+
+def _proc_start_ticks(pid: int) -> str | None:
+    """Start time of process `pid` in clock ticks since boot (Linux /proc), to tell a reused pid."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return stat.rsplit(")", 1)[1].split()[19]
+
+
+def process_tags() -> dict[str, str]:
+    """Who runs this: what `orphaned_runs` checks later."""
+    pid = os.getpid()
+    return {"hev.host": socket.gethostname(), "hev.pid": str(pid), "hev.pid_start": _proc_start_ticks(pid) or ""}
+
+
+def process_state(tags: dict) -> str:
+    """'alive', 'gone' (the process that opened the run is dead: the run is orphaned) or
+    'unknown' (another host, or a run without process tags)."""
+    pid, host = tags.get("hev.pid"), tags.get("hev.host")
+    if not pid or host != socket.gethostname():
+        return "unknown"
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return "gone"
+    except PermissionError:  # alive, but another user's
+        return "alive"
+    started = tags.get("hev.pid_start")
+    if started and _proc_start_ticks(int(pid)) not in (None, started):
+        return "gone"  # the pid now belongs to another process
+    return "alive"
+
+
+def running_runs(mc) -> list:
+    """Every run in the store whose status is RUNNING, newest first."""
+    ids = [e.experiment_id for e in mc.search_experiments()]
+    if not ids:
+        return []
+    return list(mc.search_runs(ids, filter_string="attributes.status = 'RUNNING'",
+                               order_by=["attributes.start_time DESC"], max_results=5000))
+
+
+def finish_parent(sweep_dir: Path, status: str, uri: str | None = None) -> None:
+    """Close the parent run of the sweep in `sweep_dir` (if tracked) with `status`."""
+    parent = _read_parent(Path(sweep_dir))
+    if parent:
+        client(uri).set_terminated(parent, status)
 
 
 def experiment_id(client, name: str) -> str:
@@ -187,29 +305,44 @@ def _read_parent(sweep_dir: Path) -> str | None:
 
 @contextmanager
 def stage_run(stage: str, cfg, out_dir: Path, sweep_dir: Path | None = None, tags: dict | None = None):
-    """Open a run for one stage job; FAILED on exception, FINISHED otherwise."""
+    """Open a run for one stage job; KILLED on `StageInterrupted`, FAILED on another exception,
+    FINISHED otherwise. A store that cannot take the run is a one-line `HevError`."""
     tcfg = cfg.tracking
     if not tcfg.enabled:
         yield StageRun()
         return
-    mc = client(tcfg.uri)
-    exp_name = f"{tcfg.experiment_prefix}-{stage}"
-    exp_id = experiment_id(mc, exp_name)
-    run_tags = {"hev.stage": stage, "hev.output_dir": str(Path(out_dir).resolve())}
+    sr = _open_run(stage, cfg, out_dir, sweep_dir, tags)
+    try:
+        yield sr
+    except StageInterrupted:
+        _finish(sr, out_dir, "KILLED")
+        raise
+    except BaseException:
+        _finish(sr, out_dir, "FAILED")
+        raise
+    _finish(sr, out_dir, "FINISHED")
+
+
+def _open_run(stage: str, cfg, out_dir: Path, sweep_dir: Path | None, tags: dict | None) -> StageRun:
+    tcfg = cfg.tracking
+    store = tracking_uri(tcfg.uri)
+    check_store(store)
+    run_tags = {"hev.stage": stage, "hev.output_dir": str(Path(out_dir).resolve()), **process_tags()}
     parent = _read_parent(sweep_dir) if sweep_dir is not None else None
     if parent:
         run_tags["mlflow.parentRunId"] = parent
     run_tags.update(dict(tcfg.tags or {}))
     run_tags.update(tags or {})
-    run = mc.create_run(exp_id, tags=run_tags, run_name=tcfg.run_name or f"{stage}-{Path(out_dir).name}")
-    sr = StageRun(mc, run.info.run_id, exp_name)
-    sr.log_params(flatten(cfg))
+    exp_name = f"{tcfg.experiment_prefix}-{stage}"
     try:
-        yield sr
-    except BaseException:
-        _finish(sr, out_dir, "FAILED")
-        raise
-    _finish(sr, out_dir, "FINISHED")
+        mc = client(store)
+        exp_id = experiment_id(mc, exp_name)
+        run = mc.create_run(exp_id, tags=run_tags, run_name=tcfg.run_name or f"{stage}-{Path(out_dir).name}")
+        sr = StageRun(mc, run.info.run_id, exp_name)
+        sr.log_params(flatten(cfg))
+    except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
+        raise _store_error(store, exc, "opening the run") from exc
+    return sr
 
 
 def _finish(sr: StageRun, out_dir: Path, status: str) -> None:
@@ -230,12 +363,14 @@ class MultirunParentCallback(Callback):
             return
         sweep_dir = Path(config.hydra.sweep.dir)
         sweep_dir.mkdir(parents=True, exist_ok=True)
+        check_store(tcfg.uri)
         mc = client(tcfg.uri)
         exp_id = experiment_id(mc, f"{tcfg.experiment_prefix}-{stage}")
         overrides = " ".join(config.hydra.overrides.task)
         run = mc.create_run(
             exp_id,
-            tags={"hev.stage": stage, "hev.sweep_dir": str(sweep_dir.resolve()), "hev.sweep": overrides},
+            tags={"hev.stage": stage, "hev.sweep_dir": str(sweep_dir.resolve()), "hev.sweep": overrides,
+                  **process_tags()},
             run_name=f"{stage}-sweep-{sweep_dir.name}",
         )
         (sweep_dir / PARENT_FILE).write_text(run.info.run_id)
@@ -255,4 +390,4 @@ class MultirunParentCallback(Callback):
         )
         failed = [r for r in children if r.info.status != "FINISHED"]
         mc.set_terminated(parent, "FAILED" if failed else "FINISHED")
-        print(f"hev sweep: {len(children) - len(failed)} of {len(children)} jobs finished; parent run {parent}")
+        print(f"hev sweep: parent run {parent} {'FAILED' if failed else 'FINISHED'}")

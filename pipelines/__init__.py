@@ -1,1 +1,2 @@
-"""One module per stage: `run(cfg, out_dir, run) -> summary`; `hevems_cli.stage` does the rest."""
+"""The stage layer: one module per stage with `run(cfg, out_dir, run) -> summary`; `runner` (Hydra,
+MLflow run, summary.json, exit codes) calls them. Only `hevems_cli.cli` imports this package."""

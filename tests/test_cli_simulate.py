@@ -119,7 +119,9 @@ def test_multirun_has_one_parent_and_a_child_per_job_and_survives_a_failing_job(
 
     res = _hev("simulate", "-m", "cycle=nycc,us06", "plots=false", f"hydra.sweep.dir={workdir}/sweep",
                cwd=workdir)
-    assert res.returncode == 0, res.stderr
+    # the sweep goes on past the failed job, then says so and exits non-zero
+    assert res.returncode == 1, res.stderr
+    assert "hev sweep: 1 of 2 jobs failed" in res.stderr
     client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
     exp = client.get_experiment_by_name("hev-simulate")
     runs = client.search_runs([exp.experiment_id])

@@ -1,5 +1,5 @@
 # Hydra's own settings shared by every stage: outputs under the working directory,
-# no chdir, the MLflow parent-run callback for multiruns.
+# no chdir, the MLflow parent-run callback and the failed-job count for multiruns.
 run:
   dir: outputs/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S-%f}
 sweep:
@@ -10,3 +10,6 @@ job:
 callbacks:
   mlflow_parent:
     _target_: hevems_cli.tracking.MultirunParentCallback
+  # after the parent run is closed: count the failed jobs (run_hydra exits 1 when any failed)
+  sweep_outcome:
+    _target_: pipelines.runner.SweepOutcome

@@ -1,0 +1,295 @@
+"""The glue between the CLI, Hydra and a pipeline module (the stage layer's runner).
+
+`hev STAGE ARGS...` -> `run_hydra(STAGE, ARGS)` -> `@hydra.main(config_name=STAGE)` ->
+`StageTask(STAGE)(cfg)`, which types the config, opens the MLflow run, calls
+`pipelines.STAGE.run(cfg, out_dir, run) -> summary`, writes `summary.json` atomically and logs it.
+
+- Bad input (`HevError`, an unusable output path, a config typo, also under `-m`): one line
+  `hev STAGE: error: ...`, the run FAILED, exit code 2.
+- A multirun goes on past a failed job; at the end it says how many failed and exits 1.
+- SIGTERM/SIGINT raise `hevems_cli.errors.StageInterrupted` in the stage (so it can checkpoint);
+  the run is marked KILLED and the process exits 128 + signal number.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+import os
+import signal
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import hydra
+from hydra import compose, initialize_config_dir
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.experimental.callback import Callback
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from hevems_cli import tracking
+from hevems_cli.configs import register_configs
+from hevems_cli.errors import HevError, StageInterrupted
+from hevems_cli.io import write_json_atomic
+from hevems_cli.paths import CONF_DIR
+
+register_configs()
+log = logging.getLogger("hev")
+JOB_STATUS = "job_status.json"  # written by every multirun job: what SweepOutcome counts
+EXIT_BAD_INPUT = 2
+EXIT_SWEEP_FAILED = 1
+
+
+def _fail(stage: str, msg: str, code: int = EXIT_BAD_INPUT) -> None:
+    print(f"hev {stage}: error: {msg}", file=sys.stderr)
+    sys.exit(code)
+
+
+@contextmanager
+def interruptible():
+    """SIGTERM and SIGINT raise `StageInterrupted(signum)` inside the block (main thread only)."""
+
+    def handler(signum, _frame):
+        raise StageInterrupted(signum)
+
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            previous[sig] = signal.signal(sig, handler)
+        except ValueError:  # not the main thread (a threaded launcher): leave signals alone
+            pass
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def _expected(exc: BaseException) -> bool:
+    """Bad input or an unusable file: one line, not a traceback."""
+    return isinstance(exc, HevError) or (isinstance(exc, OSError) and exc.filename is not None)
+
+
+def _error_text(exc: BaseException) -> str:
+    """One line for an expected failure: a HevError's text, an OSError's file and reason."""
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"cannot write {exc.filename}: {exc.strerror or exc}"
+    return str(exc)
+
+
+class StageTask:
+    """The Hydra task function of one stage (a picklable object, for the joblib launcher)."""
+
+    def __init__(self, stage: str):
+        self.stage = stage
+
+    def __call__(self, cfg: DictConfig):
+        hc = HydraConfig.get()
+        multirun = hc.mode == RunMode.MULTIRUN
+        out_dir = Path(hc.runtime.output_dir)
+        sweep_dir = Path(hc.sweep.dir) if multirun else None
+        try:
+            with interruptible():
+                summary = self._run(cfg, out_dir, sweep_dir)
+        except StageInterrupted as exc:
+            self._interrupted(exc, out_dir, sweep_dir)
+        except Exception as exc:
+            if _expected(exc):
+                return self._failed(hc, _error_text(exc), out_dir, multirun)
+            if not multirun:
+                raise
+            log.exception("job failed")
+            return self._failed(hc, f"{type(exc).__name__}: {exc}", out_dir, multirun)
+        if multirun:
+            write_json_atomic(out_dir / JOB_STATUS, {"status": "FINISHED"})
+        print(f"hev {self.stage}: wrote {out_dir / 'summary.json'}")
+        return summary
+
+    def _run(self, cfg: DictConfig, out_dir: Path, sweep_dir: Path | None) -> dict:
+        typed = OmegaConf.to_object(cfg)
+        module = importlib.import_module(f"pipelines.{self.stage}")
+        t0 = time.perf_counter()
+        with tracking.stage_run(self.stage, cfg, out_dir, sweep_dir) as run:
+            summary = dict(module.run(typed, out_dir, run))
+            summary.setdefault("wall_s", time.perf_counter() - t0)
+            summary["mlflow_run_id"] = run.run_id
+            write_json_atomic(out_dir / "summary.json", summary)
+            run.log_metrics(summary)
+        return summary
+
+    def _failed(self, hc, msg: str, out_dir: Path, multirun: bool) -> None:
+        if not multirun:
+            _fail(self.stage, msg)
+        log.error("job failed: %s", msg)
+        print(f"hev {self.stage}: job {hc.job.num} failed: {msg}", file=sys.stderr)
+        try:
+            write_json_atomic(out_dir / JOB_STATUS, {"status": "FAILED", "error": msg})
+        except OSError:  # the output folder itself is the problem; SweepOutcome counts it anyway
+            pass
+        return None
+
+    def _interrupted(self, exc: StageInterrupted, out_dir: Path, sweep_dir: Path | None) -> None:
+        if sweep_dir is not None:
+            tracking.finish_parent(sweep_dir, "KILLED")
+        print(f"hev {self.stage}: {exc}; the run is marked KILLED, outputs so far in {out_dir}",
+              file=sys.stderr)
+        sys.exit(exc.exit_code)
+
+
+class SweepOutcome(Callback):
+    """Counts the jobs of a multirun that did not finish; `run_hydra` turns a count > 0 into exit 1."""
+
+    failed: tuple[int, int] | None = None  # (failed, total) of the last multirun in this process
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        sweep_dir = Path(config.hydra.sweep.dir)
+        jobs = sorted(p.parent for p in sweep_dir.rglob(".hydra") if p.is_dir())
+        failed = [d for d in jobs if _job_status(d) != "FINISHED"]
+        SweepOutcome.failed = (len(failed), len(jobs))
+        if failed:
+            shown = ", ".join(str(d) for d in failed[:3]) + (" ..." if len(failed) > 3 else "")
+            print(f"hev sweep: {len(failed)} of {len(jobs)} jobs failed ({shown})", file=sys.stderr)
+        else:
+            print(f"hev sweep: {len(jobs)} of {len(jobs)} jobs finished in {sweep_dir}")
+
+
+def _job_status(job_dir: Path) -> str | None:
+    try:
+        return json.loads((job_dir / JOB_STATUS).read_text()).get("status")
+    except (OSError, ValueError):
+        return None
+
+
+def _one_line(exc: BaseException) -> str:
+    """Hydra/OmegaConf's multi-line message folded into one line that keeps the key and reason."""
+    parts: list[str] = []
+    key = None
+    while exc is not None:
+        for ln in str(exc).splitlines():
+            ln = ln.strip()
+            if ln.startswith("full_key:"):
+                key = key or ln.split(":", 1)[1].strip()
+            elif ln and "$VALUE" not in ln and not ln.startswith(("object_type", "reference_type", "To append", "Set the env")):
+                if ln not in parts:
+                    parts.append(ln)
+        exc = exc.__cause__ or exc.__context__
+    head = "; ".join(parts[:4]) or "invalid configuration"
+    if key and key not in head:
+        head = f"{head} (key: {key})"
+    return " ".join(head.split())
+
+
+def _compose(stage: str, overrides: list[str]) -> DictConfig:
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=stage):
+        return compose(config_name=stage, overrides=overrides, return_hydra_config=True)
+
+
+def check_output_dir(key: str, path: str | Path) -> None:
+    """`path` must be (or become) a folder we can write in; else one line naming `key`.
+
+    Creates nothing: the run dir composed here has another timestamp than the one Hydra uses, so
+    the check writes (and removes) a probe file in the nearest folder that already exists."""
+    p = Path(path).absolute()
+    existing = next(a for a in (p, *p.parents) if a.exists())
+    if not existing.is_dir():
+        what = "is a file" if existing == p else f"is under the file {existing}"
+        raise HevError(f"{key}={path}: {what}, not a folder")
+    probe = existing / f".hev_write_probe_{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise HevError(f"{key}={path}: cannot write in {existing} ({exc.strerror or exc})") from exc
+
+
+def _check_paths(cfg: DictConfig, multirun: bool) -> None:
+    """The folders this job will write: Hydra's output dir, and a stage's `output` if it has one."""
+    if multirun:
+        check_output_dir("hydra.sweep.dir", cfg.hydra.sweep.dir)
+    else:
+        check_output_dir("hydra.run.dir", cfg.hydra.run.dir)
+    output = cfg.get("output")
+    if isinstance(output, str) and output:
+        check_output_dir("output", output)
+
+
+def validate_overrides(stage: str, overrides: list[str], multirun: bool = False) -> None:
+    """Compose and type the config once, so a typo fails in one line naming the key; check the
+    output folders. Config errors and `HevError`s (the schemas' range checks) exit 2."""
+    try:
+        cfg = _compose(stage, overrides)
+        with open_dict(cfg):
+            hydra_node = cfg.pop("hydra")
+        OmegaConf.to_object(cfg)
+    except HevError as exc:
+        _fail(stage, str(exc))
+    except Exception as exc:  # Hydra/OmegaConf errors: composition, unknown key, wrong type
+        _fail(stage, f"config: {_one_line(exc)}")
+    with open_dict(cfg):
+        cfg.hydra = hydra_node
+    try:
+        _check_paths(cfg, multirun)
+    except HevError as exc:
+        _fail(stage, str(exc))
+
+
+def sweep_variants(args: list[str]) -> list[list[str]]:
+    """One override list per value of each sweep (`key=a,b`), the other sweeps at their first value:
+    every value is composed once without composing the whole product."""
+    parsed = OverridesParser.create().parse_overrides(args)
+    first: list[str] = []
+    sweeps: list[tuple[int, list[str]]] = []
+    for i, o in enumerate(parsed):
+        key = o.get_key_element()
+        values = _sweep_values(o) if o.is_sweep_override() else None
+        if values is None:
+            first.append(o.input_line)
+            continue
+        options = [f"{key}={v}" for v in values]
+        first.append(options[0] if options else o.input_line)
+        sweeps.append((i, options))
+    variants = [first]
+    for i, options in sweeps:
+        variants += [[*first[:i], opt, *first[i + 1:]] for opt in options[1:]]
+    return variants
+
+
+def _sweep_values(override) -> list[str] | None:
+    try:
+        return list(override.sweep_string_iterator())
+    except Exception:  # interval() / glob() sweeps: only the sweeper can expand them
+        return None
+
+
+FLAGS_FOR_HYDRA = {"--cfg", "-c", "--help", "-h", "--hydra-help", "--info", "-i", "--resolve", "--package",
+                   "-p", "--shell-completion", "-sc", "--config-dir", "-cd", "--config-name", "-cn",
+                   "--config-path", "-cp", "--experimental-rerun"}
+MULTIRUN_FLAGS = {"-m", "--multirun"}
+
+
+def _flags(args: list[str]) -> set[str]:
+    return {a.split("=", 1)[0] for a in args if a.startswith("-")}
+
+
+def run_hydra(stage: str, args: list[str]) -> None:
+    """Hand `args` (Hydra override grammar) to `@hydra.main` of `stage`."""
+    flags = _flags(args)
+    multirun = bool(flags & MULTIRUN_FLAGS)
+    if not flags & FLAGS_FOR_HYDRA:
+        overrides = [a for a in args if not a.startswith("-")]
+        try:
+            variants = sweep_variants(overrides) if multirun else [overrides]
+        except Exception as exc:  # Hydra's override grammar
+            _fail(stage, f"config: {_one_line(exc)}")
+        for variant in variants:
+            validate_overrides(stage, variant, multirun)
+    sys.argv = [f"hev {stage}", *args]
+    SweepOutcome.failed = None
+    main = hydra.main(config_path=str(CONF_DIR), config_name=stage, version_base="1.3")(StageTask(stage))
+    main()
+    if SweepOutcome.failed and SweepOutcome.failed[0]:
+        sys.exit(EXIT_SWEEP_FAILED)
