@@ -52,7 +52,8 @@ def tracking_uri(explicit: str | None = None) -> str:
 
 def client(uri: str | None = None):
     """The one place an MLflow client is made (on `uri`, else the default store)."""
-    # mlflow is slow to import (~2 s); only stages that track pay for it
+    # mlflow is slow to import (1.3 s measured with `python -X importtime`); only stages that
+    # track pay for it
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=tracking_uri(uri))
@@ -235,6 +236,8 @@ class StageRun:
     def active(self) -> bool:
         return self.run_id is not None
 
+    # mlflow.entities imports lazily like client() does: mlflow costs ~1.3 s to import (measured),
+    # which a stage with tracking.enabled=false must not pay
     def log_params(self, params: dict) -> None:
         if not self.active:
             return

@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hevems_cli.evaluation.report import text_table
 from hevems_cli.paths import CONF_DIR
 
 AGENTS = ("ddpg_expert", "ddpg", "dql")
@@ -85,8 +86,6 @@ def _summary(folder: Path) -> dict:
 
 def run_demo(plan: DemoPlan, log=print) -> dict:
     """Run the pipeline; returns {'eval_dir', 'summary', 'report', 'timings', 'train_runs'}."""
-    from hevems_cli.evaluation.report import text_table
-
     t_all = time.perf_counter()
     root = plan.out_root or Path("outputs") / "demo" / time.strftime("%Y-%m-%d_%H-%M-%S")
     root.mkdir(parents=True, exist_ok=True)

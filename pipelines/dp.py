@@ -9,7 +9,7 @@ from hevems_cli.configs.dp import DPConfig
 from hevems_cli.cycles import load_cycle
 from hevems_cli.dp import fuel_vs_final_soc, solve, solve_cached, tradeoff_slope
 from hevems_cli.dp.plots import plot_tradeoff
-from hevems_cli.io import write_parquet_atomic
+from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain, model_hash
 from hevems_cli.plots import plot_power_split, plot_soc
@@ -21,10 +21,7 @@ def _tradeoff(cfg: DPConfig, pt, steps, out_dir: Path, run: StageRun, name: str)
     df = fuel_vs_final_soc(pt, steps, cfg.problem, cfg.dp, targets,
                            fuel_density_kgpl=cfg.vehicle.fuel_density_kgpl)
     slope = tradeoff_slope(df)
-    csv = out_dir / "tradeoff.csv"
-    tmp = csv.with_name(".tradeoff.csv.tmp")
-    df.to_csv(tmp, index=False)
-    tmp.replace(csv)
+    csv = atomic_write(out_dir / "tradeoff.csv", lambda tmp: df.to_csv(tmp, index=False))
     run.log_artifact(csv)
     if cfg.dp.plots:
         run.log_artifact(plot_tradeoff(df, slope, out_dir / "tradeoff.png", f"DP fuel vs final SoC on {name}"),

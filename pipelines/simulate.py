@@ -8,11 +8,24 @@ from pathlib import Path
 from hevems_cli.configs.simulate import SimulateConfig
 from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import load_cycle
+from hevems_cli.errors import HevError
 from hevems_cli.io import write_parquet_atomic
 from hevems_cli.model.api import prepare_steps, rollout, trajectory_figures
 from hevems_cli.model.build import build_powertrain, model_hash
 from hevems_cli.plots import plot_power_split, plot_soc
 from hevems_cli.tracking import StageRun
+
+
+def _check_feasible(cfg: SimulateConfig, traj, infeasible: int, path: Path) -> None:
+    """A step the controller could not serve (no engine power keeps SoC and the machines in their
+    limits) has no fuel figure: the run fails, the trajectory stays for inspection."""
+    if not infeasible:
+        return
+    first = float(traj.loc[~traj["feasible"], "time_s"].iloc[0])
+    v = cfg.vehicle
+    raise HevError(f"controller '{cfg.controller.name}' left {infeasible} of {len(traj)} steps infeasible "
+                   f"(first at t={first:.0f} s; SoC window [{v.soc_min}, {v.soc_max}]): no fuel figure; "
+                   f"trajectory in {path}")
 
 
 def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
@@ -30,6 +43,7 @@ def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
     run.input_hash("cycle", cycle.content_hash())
     run.input_hash("model", meta["model_hash"])
     run.log_artifact(path)
+    _check_feasible(cfg, traj, figures["infeasible_steps"], path)
     if cfg.plots:
         for fig in (plot_soc({cfg.controller.name: traj}, out_dir / "soc.png", f"SoC on {cycle.name}"),
                     plot_power_split({cfg.controller.name: traj}, out_dir / "power_split.png",

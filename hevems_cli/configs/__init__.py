@@ -6,7 +6,11 @@ from __future__ import annotations
 
 import importlib
 
+from hydra import compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
+
+from hevems_cli.paths import CONF_DIR
 
 STAGES = ("simulate", "ingest", "dp", "train", "eval")
 _registered = False
@@ -26,11 +30,6 @@ def register_configs() -> None:
 def compose_typed(stage: str, overrides: list[str] | None = None):
     """The typed config of `stage` with `overrides`, composed outside `hev` (tests, benchmarks,
     notebooks): the same YAML and schemas as the CLI."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    from hevems_cli.paths import CONF_DIR
-
     register_configs()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=stage):
         return OmegaConf.to_object(compose(stage, overrides=list(overrides or [])))

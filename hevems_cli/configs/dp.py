@@ -3,8 +3,28 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
-from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
+from hevems_cli.configs.common import (
+    CycleConfig,
+    ProblemConfig,
+    TrackingConfig,
+    VehicleConfig,
+    check_problem_window,
+)
+
+
+class DPTerminal(StrEnum):
+    """The condition on SoC_N (docs/dp.md)."""
+
+    hard = "hard"  # |SoC_N - target| <= terminal_tol
+    soft = "soft"  # terminal_weight_g * (SoC_N - target)^2 added to the cost
+    free = "free"  # no condition
+
+
+class DPKernel(StrEnum):
+    numba = "numba"  # the jitted kernel
+    numpy = "numpy"  # the plain reference implementation of the same recursion
 
 
 @dataclass
@@ -20,14 +40,13 @@ class DPGridConfig:
     pe_max_w: float | None = None
     # terminal condition on SoC_N: hard (|SoC_N - target| <= terminal_tol), soft (terminal_weight_g
     # * (SoC_N - target)^2 added to the cost) or free (no condition); target None = problem.soc_initial
-    terminal: str = "hard"
+    terminal: DPTerminal = DPTerminal.hard
     terminal_soc: float | None = None
     terminal_tol: float = 0.005
     terminal_weight_g: float = 1.0e5
     # hard band inside the backward pass: an exact penalty per unit SoC outside the band (docs/dp.md)
     terminal_penalty_g_per_soc: float = 1.0e7
-    # numba (the jitted kernel) or numpy (the plain reference implementation of the same recursion)
-    kernel: str = "numba"
+    kernel: DPKernel = DPKernel.numba
     # reuse / store solutions keyed by the content hash of (model, cycle, grid, cost, terminal)
     cache: bool = True
     cache_dir: str = ".hev_cache/dp"
@@ -47,5 +66,8 @@ class DPConfig:
     dp: DPGridConfig = field(default_factory=DPGridConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
+
+    def __post_init__(self) -> None:
+        check_problem_window(self.vehicle, self.problem)
 
 SCHEMA = DPConfig

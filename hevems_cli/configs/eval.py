@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
+from hevems_cli.configs.common import (
+    CycleConfig,
+    ProblemConfig,
+    TrackingConfig,
+    VehicleConfig,
+    check_problem_window,
+)
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.configs.simulate import RuleControllerConfig
 
@@ -42,5 +48,8 @@ class EvalConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     eval: EvalOptions = field(default_factory=EvalOptions)
 
+
+    def __post_init__(self) -> None:
+        check_problem_window(self.vehicle, self.problem)
 
 SCHEMA = EvalConfig

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from omegaconf import OmegaConf
 
 from hevems_cli.cycles import Cycle, load_cycle
 from hevems_cli.dp.problem import make_terminal
@@ -39,8 +40,6 @@ _SCALARS = [f.name for f in fields(DPResult) if f.name not in ("trajectory", "pe
 def _as_dict(obj) -> dict:
     if is_dataclass(obj):
         return asdict(obj)
-    from omegaconf import OmegaConf
-
     return dict(OmegaConf.to_container(obj, resolve=True))
 
 

@@ -15,12 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from hevems_cli.configs.dp import DPTerminal
 from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import FEASIBILITY_GRID_W, CycleSteps, step_table
 from hevems_cli.model.powertrain import Powertrain
 
-TERMINAL_MODES = ("hard", "soft", "free")
+TERMINAL_MODES = tuple(m.value for m in DPTerminal)
 # tolerance (SoC) of the hard band: grid points carry ~1e-16 rounding, and the exact penalty
 # lets the optimum overshoot an edge by at most (cost step between neighbouring actions, < 0.1 g)
 # / penalty (1e7 g per unit SoC) = 1e-8; 1e-8 SoC is 0.3 mA*s of an 8.1 Ah battery
@@ -160,7 +161,7 @@ def make_grid(pt: Powertrain, dp_cfg) -> Grid:
 
 def make_terminal(dp_cfg, problem) -> Terminal:
     mode = str(dp_cfg.terminal)
-    if mode not in TERMINAL_MODES:
+    if mode not in TERMINAL_MODES:  # a library caller's string (a Hydra config is typed already)
         raise HevError(f"dp.terminal: '{mode}' is not one of {', '.join(TERMINAL_MODES)}")
     target = problem.soc_initial if dp_cfg.terminal_soc is None else float(dp_cfg.terminal_soc)
     if mode == "hard" and not dp_cfg.terminal_tol >= 0.0:

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from hevems_cli.configs.dp import DPKernel
 from hevems_cli.dp.kernel import JKL, JKU, KL, KNOT_EPS, KU, backward_numba, forward_numba, interp_ctg
 from hevems_cli.dp.problem import Grid, Terminal, build_tables, check_problem, make_grid, make_terminal
 from hevems_cli.dp.reference import backward_numpy
@@ -23,7 +24,7 @@ from hevems_cli.errors import HevError
 from hevems_cli.model.api import CycleSteps, evaluate_actions, trajectory_figures
 from hevems_cli.model.powertrain import Powertrain
 
-KERNELS = ("numba", "numpy")
+KERNELS = tuple(k.value for k in DPKernel)
 DEFAULT_FUEL_DENSITY_KGPL = 0.74
 PROGRESS_UPDATES = 40  # the backward pass reports this many times (one numba call per chunk)
 
@@ -89,7 +90,7 @@ class Solver:
 
     def __init__(self, pt: Powertrain, steps: CycleSteps, problem, dp_cfg, progress: bool | None = None):
         kernel = str(dp_cfg.kernel)
-        if kernel not in KERNELS:
+        if kernel not in KERNELS:  # a library caller's string (a Hydra config is typed already)
             raise HevError(f"dp.kernel: '{kernel}' is not one of {', '.join(KERNELS)}")
         self.pt, self.steps, self.problem, self.dp_cfg, self.kernel = pt, steps, problem, dp_cfg, kernel
         self.progress = bool(dp_cfg.progress) if progress is None else progress

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from omegaconf import OmegaConf
 
-from hevems_cli.configs.common import VehicleConfig
+from hevems_cli.configs.common import BatteryModel, MapFormat, VehicleConfig
 from hevems_cli.errors import InputError
 from hevems_cli.model import advisor_maps
 from hevems_cli.model.powertrain import Powertrain
@@ -93,16 +94,37 @@ def optimal_operating_line(
     return powers, line_speed, line_fuel
 
 
+def _battery_table(cfg: VehicleConfig, maps: Path):
+    """(SoC axis start, step, V_oc, R_discharge, R_charge) of battery_model=table; NaN placeholders
+    for the constant model (the kernel's arrays must exist either way)."""
+    if cfg.battery_model not in tuple(BatteryModel):  # a library caller's string (Hydra configs are typed)
+        raise InputError(f"vehicle.battery_model: '{cfg.battery_model}' is not one of {', '.join(BatteryModel)}")
+    if cfg.battery_model != BatteryModel.table:
+        nan = np.full(2, np.nan)
+        return 0.0, 1.0, nan, nan, nan
+    try:
+        if cfg.map_format == MapFormat.advisor:  # per-module ADVISOR table, scaled to the pack
+            bt = advisor_maps.battery_table(maps / cfg.battery_table_file,
+                                            advisor_maps.scalar(maps, "ess_module_num"))
+        else:
+            bt = pd.read_csv(maps / cfg.battery_table_file)
+    except FileNotFoundError as exc:
+        raise InputError(f"vehicle.maps_dir '{cfg.maps_dir}': missing map file {exc.filename}") from exc
+    bs0, bds = _uniform(bt["SoC"].to_numpy(float), "battery SoC axis")
+    return (bs0, bds, bt["Voc_V"].to_numpy(float), bt["R_discharge_ohm"].to_numpy(float),
+            bt["R_charge_ohm"].to_numpy(float))
+
+
 @functools.lru_cache(maxsize=16)
 def _build_cached(cfg_json: str) -> Powertrain:
     cfg = VehicleConfig(**json.loads(cfg_json))
     maps = resolve_input(cfg.maps_dir)
     if not maps.is_dir():
         raise InputError(f"vehicle.maps_dir: no such folder '{cfg.maps_dir}'")
-    if cfg.map_format not in ("thsii", "advisor"):
-        raise InputError(f"vehicle.map_format: '{cfg.map_format}' is not one of thsii, advisor")
+    if cfg.map_format not in tuple(MapFormat):  # a library caller's string (Hydra configs are typed)
+        raise InputError(f"vehicle.map_format: '{cfg.map_format}' is not one of {', '.join(MapFormat)}")
     try:
-        if cfg.map_format == "advisor":
+        if cfg.map_format == MapFormat.advisor:
             am = advisor_maps.load(maps)
             n_axis, t_axis, bsfc = am.bsfc_n_rpm, am.bsfc_t_nm, am.bsfc_gpkwh
             tw, tmax = am.tmax_w_radps, am.tmax_nm
@@ -137,26 +159,8 @@ def _build_cached(cfg_json: str) -> Powertrain:
     e2w0, e2dw = _uniform(e2n * RPM, "MG2 efficiency speed axis")
     e2t0, e2dt = _uniform(e2t, "MG2 efficiency torque axis")
 
-    table = cfg.battery_model == "table"
-    if cfg.battery_model not in ("constant", "table"):
-        raise InputError(f"vehicle.battery_model: '{cfg.battery_model}' is not one of constant, table")
-    if table and cfg.map_format == "advisor":
-        try:  # per-module ADVISOR table, scaled to the pack
-            bt = advisor_maps.battery_table(maps / cfg.battery_table_file,
-                                            advisor_maps.scalar(maps, "ess_module_num"))
-        except FileNotFoundError as exc:
-            raise InputError(f"vehicle.maps_dir '{cfg.maps_dir}': missing map file {exc.filename}") from exc
-    else:
-        bt = pd.read_csv(maps / cfg.battery_table_file) if table else None
-    if bt is not None:
-        bs0, bds = _uniform(bt["SoC"].to_numpy(float), "battery SoC axis")
-        voc_t = bt["Voc_V"].to_numpy(float)
-        rd_t = bt["R_discharge_ohm"].to_numpy(float)
-        rc_t = bt["R_charge_ohm"].to_numpy(float)
-    else:
-        bs0, bds = 0.0, 1.0
-        voc_t = rd_t = rc_t = np.full(2, np.nan)
-
+    table = cfg.battery_model == BatteryModel.table
+    bs0, bds, voc_t, rd_t, rc_t = _battery_table(cfg, maps)
     return Powertrain(
         mass_kg=cfg.mass_kg, rolling_coeff=cfg.rolling_coeff, drag_coeff=cfg.drag_coeff,
         frontal_area_m2=cfg.frontal_area_m2, air_density_kgpm3=cfg.air_density_kgpm3,
@@ -189,8 +193,6 @@ def vehicle_dict(cfg) -> dict:
     """A plain dict of a VehicleConfig, dataclass or DictConfig."""
     if isinstance(cfg, VehicleConfig):
         return asdict(cfg)
-    from omegaconf import OmegaConf
-
     return dict(OmegaConf.to_container(cfg, resolve=True))
 
 
