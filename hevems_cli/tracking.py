@@ -56,6 +56,8 @@ def client(uri: str | None = None):
     # track pay for it
     from mlflow.tracking import MlflowClient
 
+    # "Creating initial MLflow database tables..." on every fresh store: noise on a stage's stderr
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
     return MlflowClient(tracking_uri=tracking_uri(uri))
 
 
@@ -225,16 +227,30 @@ def flatten(cfg, prefix: str = "") -> dict[str, str]:
 
 
 class StageRun:
-    """An open MLflow run; every method is a no-op when tracking is disabled (run_id None)."""
+    """An open MLflow run; every method is a no-op when tracking is disabled (run_id None).
 
-    def __init__(self, client=None, run_id: str | None = None, experiment: str | None = None):
+    A store that stops answering mid-run is a one-line `HevError` saying where the local outputs
+    are (they are kept), not an MLflow traceback."""
+
+    def __init__(self, client=None, run_id: str | None = None, experiment: str | None = None,
+                 store: str | None = None, out_dir: Path | None = None):
         self.client = client
         self.run_id = run_id
         self.experiment = experiment
+        self.store = store
+        self.out_dir = out_dir
 
     @property
     def active(self) -> bool:
         return self.run_id is not None
+
+    def _call(self, method: str, *args, **kwargs):
+        try:
+            return getattr(self.client, method)(*args, **kwargs)
+        except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
+            kept = f"; local outputs are kept in {self.out_dir}" if self.out_dir is not None else ""
+            err = _store_error(self.store or "?", exc, method)
+            raise HevError(f"{err}{kept}") from exc
 
     # mlflow.entities imports lazily like client() does: mlflow costs ~1.3 s to import (measured),
     # which a stage with tracking.enabled=false must not pay
@@ -245,7 +261,7 @@ class StageRun:
 
         items = [Param(k, str(v)) for k, v in params.items()]
         for i in range(0, len(items), 100):
-            self.client.log_batch(self.run_id, params=items[i:i + 100])
+            self._call("log_batch", self.run_id, params=items[i:i + 100])
 
     def log_metrics(self, metrics: dict, step: int | None = None) -> None:
         if not self.active:
@@ -259,7 +275,7 @@ class StageRun:
             if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
         ]
         for i in range(0, len(items), 500):
-            self.client.log_batch(self.run_id, metrics=items[i:i + 500])
+            self._call("log_batch", self.run_id, metrics=items[i:i + 500])
 
     def log_metric_series(self, key: str, values, start_step: int = 0) -> None:
         """A whole curve (e.g. reward per episode) in a few batched calls."""
@@ -270,14 +286,14 @@ class StageRun:
         now = int(time.time() * 1000)
         items = [Metric(key, float(v), now, start_step + i) for i, v in enumerate(values) if math.isfinite(float(v))]
         for i in range(0, len(items), 500):
-            self.client.log_batch(self.run_id, metrics=items[i:i + 500])
+            self._call("log_batch", self.run_id, metrics=items[i:i + 500])
 
     def set_tags(self, tags: dict) -> None:
         if not self.active:
             return
         from mlflow.entities import RunTag
 
-        self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
+        self._call("log_batch", self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
 
     def link_upstream(self, role: str, run_id: str | None) -> None:
         """Tag `upstream.<role>` with the run id this run consumed (DP run, train run ...)."""
@@ -289,16 +305,16 @@ class StageRun:
 
     def log_artifact(self, path: Path, artifact_path: str | None = None) -> None:
         if self.active and Path(path).exists():
-            self.client.log_artifact(self.run_id, str(path), artifact_path)
+            self._call("log_artifact", self.run_id, str(path), artifact_path)
 
     def log_artifacts(self, path: Path, artifact_path: str | None = None) -> None:
         if self.active and Path(path).is_dir():
-            self.client.log_artifacts(self.run_id, str(path), artifact_path)
+            self._call("log_artifacts", self.run_id, str(path), artifact_path)
 
     def artifact_uri(self) -> str | None:
         if not self.active:
             return None
-        return self.client.get_run(self.run_id).info.artifact_uri
+        return self._call("get_run", self.run_id).info.artifact_uri
 
 
 def _read_parent(sweep_dir: Path) -> str | None:
@@ -341,10 +357,10 @@ def _open_run(stage: str, cfg, out_dir: Path, sweep_dir: Path | None, tags: dict
         mc = client(store)
         exp_id = experiment_id(mc, exp_name)
         run = mc.create_run(exp_id, tags=run_tags, run_name=tcfg.run_name or f"{stage}-{Path(out_dir).name}")
-        sr = StageRun(mc, run.info.run_id, exp_name)
-        sr.log_params(flatten(cfg))
+        sr = StageRun(mc, run.info.run_id, exp_name, store, Path(out_dir))
     except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
         raise _store_error(store, exc, "opening the run") from exc
+    sr.log_params(flatten(cfg))
     return sr
 
 
@@ -353,7 +369,7 @@ def _finish(sr: StageRun, out_dir: Path, status: str) -> None:
         sr.log_artifacts(Path(out_dir) / ".hydra", ".hydra")
         sr.log_artifact(Path(out_dir) / "summary.json")
     finally:
-        sr.client.set_terminated(sr.run_id, status)
+        sr._call("set_terminated", sr.run_id, status)
 
 
 class MultirunParentCallback(Callback):

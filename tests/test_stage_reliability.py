@@ -291,3 +291,33 @@ def test_a_sweep_summary_is_json_for_each_finished_job(workdir):
     status = {d.name: json.loads((d / "job_status.json").read_text())["status"] for d in (workdir / "s").iterdir()
               if d.is_dir()}
     assert status == {"0": "FINISHED", "1": "FAILED"}
+
+
+STORE_DIES_MID_RUN = """
+import sys
+import pipelines.simulate as stage
+
+def run(cfg, out_dir, run):
+    (out_dir / "partial.txt").write_text("kept")
+
+    def dead(*args, **kwargs):
+        raise ConnectionError("server went away")
+
+    run.client.log_batch = dead
+    run.set_tags({"a": "1"})
+    raise AssertionError("the store error was swallowed")
+
+stage.run = run
+from hevems_cli.cli import app
+sys.argv = ["hev", "simulate", "plots=false", "hydra.run.dir=run"]
+app()
+"""
+
+
+def test_a_store_failing_mid_run_is_one_line_and_keeps_the_outputs(workdir):
+    res = subprocess.run([sys.executable, "-c", STORE_DIES_MID_RUN], capture_output=True, text=True,
+                         cwd=workdir, timeout=300)
+    assert res.returncode == 2
+    line = _one_error_line(res, "simulate")
+    assert "server went away" in line and "local outputs are kept in" in line
+    assert (workdir / "run" / "partial.txt").read_text() == "kept"
