@@ -9,6 +9,7 @@ import sys
 import pytest
 from typer.testing import CliRunner
 
+from hevems_cli import tracking
 from hevems_cli.cli import app
 
 runner = CliRunner()
@@ -50,8 +51,6 @@ def test_cfg_job_prints_the_resolved_config(workdir):
 
 
 def test_simulate_udds_writes_summary_trajectory_and_an_mlflow_run(workdir):
-    from mlflow.tracking import MlflowClient
-
     res = runner.invoke(app, ["simulate", "cycle=udds", "controller=rule", f"hydra.run.dir={workdir}/run"])
     assert res.exit_code == 0, res.output
     summary = json.loads((workdir / "run/summary.json").read_text())
@@ -63,7 +62,7 @@ def test_simulate_udds_writes_summary_trajectory_and_an_mlflow_run(workdir):
     litres = summary["fuel_g"] / 740.0
     assert summary["fuel_l_per_100km"] == pytest.approx(litres / summary["distance_km"] * 100)
     assert summary["mpg"] == pytest.approx(235.215 / summary["fuel_l_per_100km"])
-    client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
+    client = tracking.client(f"sqlite:///{workdir / 'mlflow.db'}")
     run = client.get_run(summary["mlflow_run_id"])
     assert run.info.status == "FINISHED"
     assert run.data.params["cycle.name"] == "udds"
@@ -95,11 +94,9 @@ def test_infeasible_cycle_exits_nonzero_with_one_line(workdir):
 
 
 def test_failed_stage_marks_the_mlflow_run_failed(workdir):
-    from mlflow.tracking import MlflowClient
-
     res = _hev("simulate", "cycle=us06", cwd=workdir)
     assert res.returncode == 2
-    client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
+    client = tracking.client(f"sqlite:///{workdir / 'mlflow.db'}")
     exp = client.get_experiment_by_name("hev-simulate")
     runs = client.search_runs([exp.experiment_id])
     assert [r.info.status for r in runs] == ["FAILED"]
@@ -115,14 +112,12 @@ def test_cycles_lists_the_shipped_cycles():
 
 
 def test_multirun_has_one_parent_and_a_child_per_job_and_survives_a_failing_job(workdir):
-    from mlflow.tracking import MlflowClient
-
     res = _hev("simulate", "-m", "cycle=nycc,us06", "plots=false", f"hydra.sweep.dir={workdir}/sweep",
                cwd=workdir)
     # the sweep goes on past the failed job, then says so and exits non-zero
     assert res.returncode == 1, res.stderr
     assert "hev sweep: 1 of 2 jobs failed" in res.stderr
-    client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
+    client = tracking.client(f"sqlite:///{workdir / 'mlflow.db'}")
     exp = client.get_experiment_by_name("hev-simulate")
     runs = client.search_runs([exp.experiment_id])
     parents = [r for r in runs if "mlflow.parentRunId" not in r.data.tags]

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from hevems_cli import tracking
 from hevems_cli.configs.common import CycleConfig, ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPConfig, DPGridConfig
 from hevems_cli.cycles import Cycle
@@ -21,6 +22,7 @@ from hevems_cli.errors import InfeasibleCycleError
 from hevems_cli.model.api import TRAJECTORY_COLUMNS, prepare_steps
 from hevems_cli.model.build import build_powertrain
 from hevems_cli.tracking import StageRun
+from pipelines import dp as pipeline
 
 HEV = str(Path(sys.executable).with_name("hev"))
 SUMMARY_KEYS = {"fuel_g", "fuel_l_per_100km", "mpg", "soc_final", "cost_total", "soc_points", "action_points",
@@ -52,9 +54,7 @@ def test_cli_udds_outputs_and_mlflow(tmp_path):
     assert len(pd.read_csv(out / "tradeoff.csv")) == 3
     assert list((tmp_path / ".hev_cache" / "dp").iterdir())  # the expert trajectory is cached
 
-    from mlflow.tracking import MlflowClient
-
-    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path}/mlflow.db")
+    client = tracking.client(f"sqlite:///{tmp_path}/mlflow.db")
     run = client.get_run(summary["mlflow_run_id"])
     assert run.info.status == "FINISHED"
     assert run.data.metrics["fuel_g"] == pytest.approx(summary["fuel_g"])
@@ -74,8 +74,6 @@ def test_cli_sweep(tmp_path):
 
 
 def test_pipeline_uses_the_cache(tmp_path, monkeypatch):
-    from pipelines import dp as pipeline
-
     monkeypatch.chdir(tmp_path)
     cfg = DPConfig(cycle=CycleConfig(name="hwfet"),
                    dp=DPGridConfig(progress=False, plots=False, soc_step=0.005, pe_step_w=2000.0))
@@ -109,8 +107,6 @@ def _cfg(tmp_path, **dp):
 
 
 def test_pipeline_infeasible_and_trace_miss(tmp_path):
-    from pipelines import dp as pipeline
-
     cfg = _cfg(tmp_path)
     with pytest.raises(InfeasibleCycleError, match="us06") as exc:
         pipeline.run(cfg, tmp_path / "a", StageRun())

@@ -13,6 +13,7 @@ import sys
 import pandas as pd
 import pytest
 
+from hevems_cli import tracking
 from hevems_cli.paths import CONF_DIR, DATA_DIR
 from pipelines.demo import AGENTS, DemoPlan, run_demo
 
@@ -27,8 +28,6 @@ def _tiny_train() -> list[str]:
 
 @pytest.mark.slow
 def test_whole_pipeline_on_short_cycles(workdir):
-    from mlflow.tracking import MlflowClient
-
     logs = DATA_DIR / "realworld" / "cmap" / "4113492_1"  # one vehicle, one day (cycle1's)
     if not logs.is_dir():
         pytest.skip("CMAP logs not shipped")
@@ -69,7 +68,7 @@ def test_whole_pipeline_on_short_cycles(workdir):
     report = res["report"].read_text()
     assert "| ddpg_expert |" in report and "(soc.png)" in report
     # the eval run is linked to the three train runs
-    client = MlflowClient()
+    client = tracking.client()
     run = client.get_run(s["mlflow_run_id"])
     for agent in AGENTS:
         assert run.data.tags[f"upstream.train.{agent}"] == res["train_runs"][agent]

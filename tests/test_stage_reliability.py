@@ -321,3 +321,28 @@ def test_a_store_failing_mid_run_is_one_line_and_keeps_the_outputs(workdir):
     line = _one_error_line(res, "simulate")
     assert "server went away" in line and "local outputs are kept in" in line
     assert (workdir / "run" / "partial.txt").read_text() == "kept"
+
+
+@pytest.mark.parametrize("stage, override, choices", [
+    ("dp", "dp.terminal=sometimes", "[hard, soft, free]"),
+    ("dp", "dp.kernel=cuda", "[numba, numpy]"),
+    ("simulate", "vehicle.battery_model=lookup", "[constant, table]"),
+    ("simulate", "controller.name=ecms", "[rule]"),
+])
+def test_a_choice_outside_its_enum_is_one_line_naming_key_and_choices(workdir, stage, override, choices):
+    res = _hev(stage, override, NO_TRACKING, cwd=workdir)
+    assert res.returncode == 2
+    line = _one_error_line(res, stage)
+    assert override.split("=")[0] in line and choices in line
+
+
+def test_a_signal_during_a_sweep_kills_the_job_and_the_parent_run(workdir):
+    script = SELF_KILLING_STAGE.format(sig="SIGTERM").replace(
+        '"plots=false", "hydra.run.dir=run"', '"-m", "cycle=udds,hwfet", "plots=false", "hydra.sweep.dir=sweep"')
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=workdir, timeout=300)
+    assert res.returncode == 128 + signal.SIGTERM, res.stderr
+    mc = tracking.client()
+    runs = mc.search_runs([mc.get_experiment_by_name("hev-simulate").experiment_id])
+    # the parent and the first job; the sweep stopped there
+    assert sorted(r.info.status for r in runs) == ["KILLED", "KILLED"]
+    assert not (workdir / "sweep" / "1").exists()
