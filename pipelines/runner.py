@@ -217,14 +217,15 @@ def _check_paths(cfg: DictConfig, multirun: bool) -> None:
         check_output_dir("output", output)
 
 
-def validate_overrides(stage: str, overrides: list[str], multirun: bool = False) -> None:
+def validate_overrides(stage: str, overrides: list[str], multirun: bool = False):
     """Compose and type the config once, so a typo fails in one line naming the key; check the
-    output folders. Config errors and `HevError`s (the schemas' range checks) exit 2."""
+    output folders. Config errors and `HevError`s (the schemas' range checks) exit 2. Returns the
+    typed config."""
     try:
         cfg = _compose(stage, overrides)
         with open_dict(cfg):
             hydra_node = cfg.pop("hydra")
-        OmegaConf.to_object(cfg)
+        typed = OmegaConf.to_object(cfg)
     except HevError as exc:
         _fail(stage, str(exc))
     except Exception as exc:  # Hydra/OmegaConf errors: composition, unknown key, wrong type
@@ -233,6 +234,18 @@ def validate_overrides(stage: str, overrides: list[str], multirun: bool = False)
         cfg.hydra = hydra_node
     try:
         _check_paths(cfg, multirun)
+    except HevError as exc:
+        _fail(stage, str(exc))
+    return typed
+
+
+def check_tracking(stage: str, typed) -> None:
+    """Probe the store once before any job starts (a dead server: seconds, not minutes)."""
+    tcfg = getattr(typed, "tracking", None)
+    if tcfg is None or not tcfg.enabled:
+        return
+    try:
+        tracking.check_store(tcfg.uri)
     except HevError as exc:
         _fail(stage, str(exc))
 
@@ -285,8 +298,8 @@ def run_hydra(stage: str, args: list[str]) -> None:
             variants = sweep_variants(overrides) if multirun else [overrides]
         except Exception as exc:  # Hydra's override grammar
             _fail(stage, f"config: {_one_line(exc)}")
-        for variant in variants:
-            validate_overrides(stage, variant, multirun)
+        typed = [validate_overrides(stage, variant, multirun) for variant in variants]
+        check_tracking(stage, typed[0])
     sys.argv = [f"hev {stage}", *args]
     SweepOutcome.failed = None
     main = hydra.main(config_path=str(CONF_DIR), config_name=stage, version_base="1.3")(StageTask(stage))

@@ -23,7 +23,7 @@ def _hev(*args, cwd=None, env=None):
 def test_help_lists_the_stages():
     res = runner.invoke(app, ["--help"])
     assert res.exit_code == 0
-    for stage in ("simulate", "ingest", "dp", "train", "eval", "cycles", "ui", "bench"):
+    for stage in ("simulate", "ingest", "dp", "train", "eval", "cycles", "ui", "bench", "runs"):
         assert stage in res.output
 
 
@@ -127,3 +127,9 @@ def test_multirun_has_one_parent_and_a_child_per_job_and_survives_a_failing_job(
     by_cycle = {r.data.params["cycle.name"]: r.info.status for r in children}
     assert by_cycle == {"nycc": "FINISHED", "us06": "FAILED"}
     assert (workdir / "sweep/0/summary.json").exists() and not (workdir / "sweep/1/summary.json").exists()
+
+
+def test_runs_lists_nothing_on_a_fresh_store(workdir):
+    res = runner.invoke(app, ["runs"])
+    assert res.exit_code == 0, res.output
+    assert "no RUNNING runs" in res.output

@@ -156,10 +156,11 @@ def _closed_port() -> int:
         return s.getsockname()[1]
 
 
-def test_an_unreachable_tracking_server_fails_in_seconds_in_one_line(workdir):
+@pytest.mark.parametrize("args", [["hydra.run.dir=run"], ["-m", "cycle=udds,hwfet", "hydra.sweep.dir=sweep"]])
+def test_an_unreachable_tracking_server_fails_in_seconds_in_one_line(workdir, args):
     env = {**os.environ, "MLFLOW_TRACKING_URI": f"http://127.0.0.1:{_closed_port()}"}
     t0 = time.monotonic()
-    res = _hev("simulate", "plots=false", "hydra.run.dir=run", cwd=workdir, env=env, timeout=120)
+    res = _hev("simulate", "plots=false", *args, cwd=workdir, env=env, timeout=120)
     assert res.returncode == 2
     line = _one_error_line(res, "simulate")
     assert "unreachable" in line and "tracking.enabled=false" in line
