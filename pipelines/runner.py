@@ -77,7 +77,7 @@ def _expected(exc: BaseException) -> bool:
 def _error_text(exc: BaseException) -> str:
     """One line for an expected failure: a HevError's text, an OSError's file and reason."""
     if isinstance(exc, OSError) and exc.filename is not None:
-        return f"cannot write {exc.filename}: {exc.strerror or exc}"
+        return f"{exc.filename}: {exc.strerror or exc}"
     return str(exc)
 
 
@@ -96,7 +96,7 @@ class StageTask:
             with interruptible():
                 summary = self._run(cfg, out_dir, sweep_dir)
         except StageInterrupted as exc:
-            self._interrupted(exc, out_dir, sweep_dir)
+            self._interrupted(exc, out_dir, sweep_dir, bool(cfg.tracking.enabled))
         except Exception as exc:
             if _expected(exc):
                 return self._failed(hc, _error_text(exc), out_dir, multirun)
@@ -132,11 +132,14 @@ class StageTask:
             pass
         return None
 
-    def _interrupted(self, exc: StageInterrupted, out_dir: Path, sweep_dir: Path | None) -> None:
-        if sweep_dir is not None:
-            tracking.finish_parent(sweep_dir, "KILLED")
-        print(f"hev {self.stage}: {exc}; the run is marked KILLED, outputs so far in {out_dir}",
-              file=sys.stderr)
+    def _interrupted(self, exc: StageInterrupted, out_dir: Path, sweep_dir: Path | None, tracked: bool) -> None:
+        if sweep_dir is not None and tracked:
+            try:
+                tracking.finish_parent(sweep_dir, "KILLED")
+            except Exception as err:  # the store went away too: `hev runs --repair` fixes it later
+                log.warning("could not mark the sweep's parent run KILLED: %s", err)
+        marked = "; MLflow run marked KILLED" if tracked else ""
+        print(f"hev {self.stage}: {exc}{marked}; outputs so far in {out_dir}", file=sys.stderr)
         sys.exit(exc.exit_code)
 
 
@@ -252,19 +255,22 @@ def check_tracking(stage: str, typed) -> None:
 
 def sweep_variants(args: list[str]) -> list[list[str]]:
     """One override list per value of each sweep (`key=a,b`), the other sweeps at their first value:
-    every value is composed once without composing the whole product."""
+    every value is composed once without composing the whole product. glob() and interval()
+    sweeps are left out (only the sweeper can expand them)."""
     parsed = OverridesParser.create().parse_overrides(args)
     first: list[str] = []
     sweeps: list[tuple[int, list[str]]] = []
-    for i, o in enumerate(parsed):
+    for o in parsed:
         key = o.get_key_element()
-        values = _sweep_values(o) if o.is_sweep_override() else None
-        if values is None:
+        if not o.is_sweep_override():
             first.append(o.input_line)
             continue
+        values = _sweep_values(o)
+        if not values:  # glob() / interval(): left to the sweeper, which expands them
+            continue
         options = [f"{key}={v}" for v in values]
-        first.append(options[0] if options else o.input_line)
-        sweeps.append((i, options))
+        sweeps.append((len(first), options))
+        first.append(options[0])
     variants = [first]
     for i, options in sweeps:
         variants += [[*first[:i], opt, *first[i + 1:]] for opt in options[1:]]

@@ -56,6 +56,8 @@ def test_sweep_variants_compose_each_value_once_not_the_product():
     # the first value of every sweep, then each further value with the others at their first
     assert variants == [["a=1", "b=x", "c=p"], ["a=2", "b=x", "c=p"], ["a=3", "b=x", "c=p"],
                         ["a=1", "b=x", "c=q"]]
+    # range() expands; glob() and interval() are the sweeper's, left out of the check
+    assert sweep_variants(["cycle=glob(u*)", "m=range(1,3)", "d=interval(0,1)"]) == [["m=1"], ["m=2"]]
 
 
 def test_a_sweep_with_every_job_ok_exits_0_and_counts_them(workdir):
