@@ -1,13 +1,21 @@
-"""`hev`: the command line. Stage subcommands hand everything after them to Hydra."""
+"""`hev`: the command line. Stage subcommands hand everything after them to Hydra.
+
+The top layer: the one module outside `pipelines/` that imports it. Each command imports what it
+runs inside its own body, on purpose: with the stage layer and the pandas-backed library at module
+top, `hev --help` took 2.1 s instead of 0.46 s (measured; `python -X importtime`: pipelines.runner
+0.56 s (Hydra, pandas via hevems_cli.io), hevems_cli.catalog 0.73 s, mlflow 1.3 s, torch 1.5 s),
+and every command would pay for every other command's imports.
+"""
 
 from __future__ import annotations
 
 import importlib
-import os
 import subprocess
 import sys
 
 import typer
+
+from hevems_cli.errors import HevError
 
 app = typer.Typer(
     help="hev: energy management of power-split hybrid electric vehicles "
@@ -22,7 +30,7 @@ HYDRA_ARGS = {"allow_extra_args": True, "ignore_unknown_options": True, "help_op
 
 def _stage(name: str, help_text: str):
     def command(ctx: typer.Context) -> None:
-        from hevems_cli.stage import run_hydra
+        from pipelines.runner import run_hydra  # lazy: see the module docstring
 
         run_hydra(name, list(ctx.args))
 
@@ -39,7 +47,7 @@ _stage("train", "Train DDPG, expert-guided DDPG or DQL (Hydra sweeps with -m).")
 @app.command("eval", context_settings=HYDRA_ARGS,
              help="Evaluate trained policies, DP and the rule baseline on CYCLE; figures and Table 3.")
 def eval_(ctx: typer.Context) -> None:
-    from hevems_cli.stage import run_hydra
+    from pipelines.runner import run_hydra  # lazy: see the module docstring
 
     args = list(ctx.args)
     if args and not args[0].startswith("-") and "=" not in args[0]:
@@ -57,6 +65,7 @@ def cycles_list(ctx: typer.Context,
     """List the shipped standard cycles and the ingested trips."""
     if ctx.invoked_subcommand is not None:
         return
+    from hevems_cli.catalog import list_trips  # lazy (pandas): see the module docstring
     from hevems_cli.cycles import Cycle, standard_names
 
     print(f"{'name':<24} {'samples':>8} {'duration_s':>11} {'distance_km':>12} {'max_kmh':>8}  kind")
@@ -64,21 +73,15 @@ def cycles_list(ctx: typer.Context,
         i = Cycle.standard(name).info()
         print(f"{name:<24} {i['samples']:>8} {i['duration_s']:>11.0f} {i['distance_km']:>12.3f} "
               f"{i['max_speed_kmh']:>8.1f}  standard")
-    try:
-        from hevems_cli.catalog import list_trips
-
-        for row in list_trips(catalog_dir):
-            print(f"{row['name']:<24} {row['samples']:>8} {row['duration_s']:>11.0f} "
-                  f"{row['distance_km']:>12.3f} {row['max_speed_kmh']:>8.1f}  {row['kind']}")
-    except ImportError:
-        pass
+    for row in list_trips(catalog_dir):
+        print(f"{row['name']:<24} {row['samples']:>8} {row['duration_s']:>11.0f} "
+              f"{row['distance_km']:>12.3f} {row['max_speed_kmh']:>8.1f}  {row['kind']}")
 
 
 @cycles_app.command("show")
 def cycles_show(name: str, catalog_dir: str = typer.Option("data/catalog")) -> None:
     """Figures and provenance of one cycle (standard name, named trip, trip id or file)."""
-    from hevems_cli.cycles import resolve_cycle
-    from hevems_cli.errors import HevError
+    from hevems_cli.cycles import resolve_cycle  # lazy (pandas): see the module docstring
 
     try:
         cyc = resolve_cycle(name, catalog_dir)
@@ -98,7 +101,7 @@ def cycles_show(name: str, catalog_dir: str = typer.Option("data/catalog")) -> N
 def ui(port: int = typer.Option(5000, help="port of the MLflow UI"),
        host: str = typer.Option("127.0.0.1")) -> None:
     """Start the MLflow UI on the local tracking store."""
-    from hevems_cli.tracking import tracking_uri
+    from hevems_cli.tracking import tracking_uri  # lazy (Hydra): see the module docstring
 
     uri = tracking_uri()
     print(f"MLflow UI on http://{host}:{port} for {uri}")
@@ -113,6 +116,8 @@ app.add_typer(bench_app, name="bench")
 def _bench(name: str, help_text: str):
     def command(json_path: str = typer.Option(None, "--json", help="also write the figures to FILE"),
                 quick: bool = typer.Option(False, "--quick", help="a smaller, faster variant")) -> None:
+        # by name, on demand: the benchmarks import torch and the DP kernel (~1-3 s), which no
+        # other command should pay for
         module = importlib.import_module(f"hevems_cli.bench.{name}")
         module.main(json_path=json_path, quick=quick)
 
@@ -127,20 +132,26 @@ _bench("eval", "Per-step decision latency of exported policies.")
 
 @app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")
 def report(ctx: typer.Context) -> None:
-    module = importlib.import_module("pipelines.report")
-    module.cli(list(ctx.args))
+    from pipelines import report as report_stage  # lazy: see the module docstring
+
+    report_stage.cli(list(ctx.args))
+
+
+@app.command("runs")
+def runs(repair: bool = typer.Option(False, "--repair", help="mark the orphaned runs KILLED")) -> None:
+    """List MLflow runs still RUNNING and whether their process is alive; --repair marks those
+    whose process is gone (a killed job) KILLED."""
+    from pipelines import runs as runs_stage  # lazy: see the module docstring
+
+    raise typer.Exit(runs_stage.main(repair))
 
 
 @app.command("export")
 def export(run_id: str, out: str = typer.Option(None, help="output folder (default exports/RUN_ID)")) -> None:
     """Export a trained actor as TorchScript (and ONNX) with its normalisation baked in."""
+    # on demand: export imports torch (~1.5 s)
     module = importlib.import_module("hevems_cli.export")
     module.main(run_id, out)
-
-
-def main() -> None:  # pragma: no cover
-    os.environ.setdefault("HYDRA_FULL_ERROR", "0")
-    app()
 
 
 if __name__ == "__main__":  # pragma: no cover

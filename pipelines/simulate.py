@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from hevems_cli.configs.simulate import CONTROLLERS, SimulateConfig
+from hevems_cli.configs.simulate import SimulateConfig
 from hevems_cli.controllers.ecms import check_ecms_config, ecms_policy
 from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import load_cycle
@@ -18,8 +18,6 @@ from hevems_cli.tracking import StageRun
 
 
 def check_controller(cfg: SimulateConfig) -> None:
-    if cfg.controller.name not in CONTROLLERS:
-        raise HevError(f"controller.name: '{cfg.controller.name}' is not one of {', '.join(CONTROLLERS)}")
     if cfg.controller.name == "ecms":
         check_ecms_config(cfg.ecms)
 
@@ -30,6 +28,18 @@ def controller_policy(cfg: SimulateConfig, pt, steps):
         policy = ecms_policy(cfg.ecms, pt, steps, cfg.problem)
         return policy, {"lambda0_g_per_soc": policy.lambda0_g_per_soc, "lambda0_source": cfg.ecms.lambda0_source}
     return rule_policy(cfg.controller, steps, pt.pe_max_w), {}
+
+
+def _check_feasible(cfg: SimulateConfig, traj, infeasible: int, path: Path) -> None:
+    """A step the controller could not serve (no engine power keeps SoC and the machines in their
+    limits) has no fuel figure: the run fails, the trajectory stays for inspection."""
+    if not infeasible:
+        return
+    first = float(traj.loc[~traj["feasible"], "time_s"].iloc[0])
+    v = cfg.vehicle
+    raise HevError(f"controller '{cfg.controller.name}' left {infeasible} of {len(traj)} steps infeasible "
+                   f"(first at t={first:.0f} s; SoC window [{v.soc_min}, {v.soc_max}]): no fuel figure; "
+                   f"trajectory in {path}")
 
 
 def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
@@ -48,6 +58,7 @@ def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
     run.input_hash("cycle", cycle.content_hash())
     run.input_hash("model", meta["model_hash"])
     run.log_artifact(path)
+    _check_feasible(cfg, traj, figures["infeasible_steps"], path)
     if cfg.plots:
         for fig in (plot_soc({cfg.controller.name: traj}, out_dir / "soc.png", f"SoC on {cycle.name}"),
                     plot_power_split({cfg.controller.name: traj}, out_dir / "power_split.png",
