@@ -12,6 +12,8 @@ defaults:
   - expert: dp
   - _self_
   - experiment: null
+  # what an experiment sets for one algorithm only (conf/experiment_agent/EXPERIMENT_AGENT.yaml)
+  - optional experiment_agent@agent: ${experiment}_${agent}
   - override hydra/launcher: joblib
 
 hydra:

@@ -9,15 +9,22 @@ from numba import njit
 
 from hevems_cli.agents import load_policy
 from hevems_cli.agents.data import CycleRef, TrainingData
-from hevems_cli.agents.train import train
 from hevems_cli.configs import compose_typed
 from hevems_cli.configs.common import ProblemConfig, TrackingConfig, VehicleConfig
-from hevems_cli.configs.train import AgentConfig, EnvConfig, TrainConfig, TrainLoopConfig
+from hevems_cli.configs.train import (
+    AgentConfig,
+    DDPGConfig,
+    DQLConfig,
+    EnvConfig,
+    TrainConfig,
+    TrainLoopConfig,
+)
 from hevems_cli.cycles import Cycle
 from hevems_cli.env import TrainingSet
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
+from pipelines.train import train
 
 # A 4-step problem: accelerating from 8 to 12 m/s (13-18 kW at the wheels), an engine of at most
 # 22 kW (so every engine power is feasible at every step), SoC_0 = 0.57 below SoC_ref = 0.6 and a
@@ -96,7 +103,7 @@ def test_the_tiny_problem_has_an_interior_time_dependent_optimum(tiny):
 
 def test_dql_reaches_the_brute_force_optimum_of_its_action_set(tiny, tmp_path):
     pt, steps, td = tiny
-    agent = AgentConfig(name="dql", n_actions=7, gamma=1.0, hidden=[32, 32], batch_size=64, memory_size=4000,
+    agent = DQLConfig(n_actions=7, gamma=1.0, hidden=[32, 32], batch_size=64, memory_size=4000,
                         learning_starts=64, updates_per_step=4.0, eps_decay_fraction=0.6, eps_end=0.0,
                         lr_critic=3e-3, target_update_every=0, tau=0.05, p_on_min_w=0.0)
     best, mean, seq = _brute_force(pt, steps, np.linspace(0.0, 22000.0, 7))
@@ -112,7 +119,7 @@ def test_dql_reaches_the_brute_force_optimum_of_its_action_set(tiny, tmp_path):
 
 def test_ddpg_approaches_the_optimum_of_a_fine_grid(tiny, tmp_path):
     pt, steps, td = tiny
-    agent = AgentConfig(name="ddpg", gamma=1.0, hidden=[32, 32], batch_size=64, memory_size=4000,
+    agent = DDPGConfig(gamma=1.0, hidden=[32, 32], batch_size=64, memory_size=4000,
                         learning_starts=64, updates_per_step=4.0, lr_actor=1e-3, lr_critic=1e-3, tau=0.01,
                         action_low_w=-3000.0, action_high_w=22000.0, p_on_min_w=0.0, noise_std=0.3,
                         noise_std_final=0.02)

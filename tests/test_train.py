@@ -15,8 +15,8 @@ import torch
 from typer.testing import CliRunner
 
 from hevems_cli.agents import load_policy
+from hevems_cli.agents.base import TrainingDivergedError
 from hevems_cli.agents.replay import ReplayBuffer
-from hevems_cli.agents.train import TrainingDivergedError, train
 from hevems_cli.cli import app
 from hevems_cli.configs import compose_typed
 from hevems_cli.cycles import Cycle
@@ -24,6 +24,7 @@ from hevems_cli.env.core import VecEnv
 from hevems_cli.errors import HevError
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
+from pipelines.train import train
 
 runner = CliRunner()
 

@@ -1,4 +1,8 @@
 # Deep Q-learning over n_actions engine-power levels on [0, P_max], epsilon-greedy, target network.
+defaults:
+  - /schema/agent/dql@_here_  # hevems_cli.configs.train: the DQLConfig schema
+  - _self_
+
 name: dql
 n_actions: 24
 eps_start: 1.0

@@ -8,10 +8,8 @@ agent:
   gamma: 0.95
   memory_size: 2000
   batch_size: 64
-  lr_actor: 0.001
   lr_critic: 0.001
-  action_low_w: 0.0
-  p_on_min_w: 0.0
+  p_on_min_w: 0.0  # DDPG's lr_actor and action_low_w: conf/experiment_agent/paper_ddpg*.yaml
 env:
   features: [speed, accel, soc]
   shaping: none

@@ -1,20 +1,13 @@
-"""DDPG (Lillicrap et al. 2016) and the seed's expert-guided ("modified") DDPG.
+"""DDPG (Lillicrap et al. 2016); the seed's expert-guided variant is `agents.ddpg_expert`.
 
 The actor maps the normalised observation to u in [-1, 1] (tanh); `ActionMap` turns u into the
 requested engine power (its bounds are registered buffers of the actor): an engine-off band
 [action_low_w, 0] and the engine-on range [p_on_min_w, action_high_w]. The critic Q(s, u) takes
 the same unit action.
 
-`ddpg_expert` is this algorithm plus four switchable training-only pieces (SPEC §4), given the
-expert's engine power for the current step of each env:
-  1. epsilon-mixing: with probability eps = expert_eps0 * expert_eps_base^p (p = fraction of
-     training done; constant eps0 when expert_eps_decay is false) the executed action is the
-     expert's;
-  2. exploration noise centred on the expert's action when it is executed (expert_noise_std);
-  3. expert transitions preloaded into replay (done by the training loop, expert_preload);
-  4. a behaviour-cloning term bc_weight * |pi(s) - u_expert|^2 in the actor loss (optionally
-     only where the critic rates the expert's action higher: the Q-filter of Nair et al. 2018).
-The deployed policy is the actor alone.
+The agent owns its replay (`ReplayBuffer`, uniform or prioritised); the deployed policy is the
+actor alone. `DDPGExpert` (agents/ddpg_expert.py) overrides the hooks `act`, `bc_target` and
+`_actor_loss_extra`.
 """
 
 from __future__ import annotations
@@ -25,7 +18,9 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from hevems_cli.agents.base import Transition
 from hevems_cli.agents.replay import ReplayBuffer
+from hevems_cli.configs.train import DDPGConfig, NoiseKind
 
 
 def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
@@ -110,10 +105,10 @@ class Critic(nn.Module):
 
 
 class DDPG:
-    """One agent: networks, targets, optimisers, noise state. `guided`: the ddpg_expert pieces."""
+    """Networks, targets, optimisers, replay and noise state of one DDPG agent."""
 
-    def __init__(self, cfg, obs_dim: int, pe_max_w: float, num_envs: int, guided: bool):
-        self.cfg, self.guided = cfg, guided
+    def __init__(self, cfg: DDPGConfig, obs_dim: int, pe_max_w: float, num_envs: int):
+        self.cfg = cfg
         self.low_w = float(cfg.action_low_w)
         self.high_w = float(cfg.action_high_w if cfg.action_high_w is not None else pe_max_w)
         if self.high_w > pe_max_w + 1e-6:
@@ -127,6 +122,12 @@ class DDPG:
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
         self.ou_state = np.zeros(num_envs)
+        self.obs_dim = obs_dim
+        self.replay = self.new_replay(permanent=0)
+
+    def new_replay(self, permanent: int) -> ReplayBuffer:
+        c = self.cfg
+        return ReplayBuffer(self.obs_dim, c.memory_size, permanent, c.prioritized, c.per_alpha, c.per_eps)
 
     # ---------------------------------------------------------------- action units
     def to_unit(self, power_w: np.ndarray) -> np.ndarray:
@@ -134,10 +135,6 @@ class DDPG:
 
     def to_w(self, u: np.ndarray) -> np.ndarray:
         return self.amap.to_w(u)
-
-    def expert_request_w(self, expert_w: np.ndarray) -> np.ndarray:
-        """The expert's engine power as a request: engine off (0 W) is the off band's middle."""
-        return np.where(np.asarray(expert_w) <= 0.0, self.off_request_w, expert_w)
 
     def stored_unit(self, request_w: np.ndarray, applied_w: np.ndarray) -> np.ndarray:
         """The applied action in unit form. A request the model applied as asked (a request <= 0 is
@@ -152,60 +149,90 @@ class DDPG:
         return np.abs(applied_w - np.clip(request_w, 0.0, self.high_w)) > 1e-6
 
     # ---------------------------------------------------------------- acting
-    def epsilon(self, progress: np.ndarray) -> np.ndarray:
-        c = self.cfg
-        if not self.guided or c.expert_eps0 <= 0.0:
-            return np.zeros_like(progress)
-        return c.expert_eps0 * (c.expert_eps_base ** progress if c.expert_eps_decay else np.ones_like(progress))
+    def act(self, obs: np.ndarray, progress: np.ndarray, rng: np.random.Generator | None,
+            expert_w: np.ndarray | None = None, explore: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Requested engine power [B] in W, and which envs executed the expert's action (none)."""
+        u = self.greedy_unit(obs)
+        if explore:
+            u = self.noisy(u, progress, rng)
+        return self.to_w(u), np.zeros(len(u), bool)
 
-    def act(self, obs: np.ndarray, expert_w: np.ndarray, progress: np.ndarray, rng: np.random.Generator,
-            explore: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Requested engine power [B] in W, and which envs executed the expert's action."""
-        c = self.cfg
+    def greedy_unit(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            u = self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(float)
+            return self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(float)
+
+    def noisy(self, u: np.ndarray, progress: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """u plus exploration noise (std falling linearly over training), clipped to [-1, 1]."""
+        c = self.cfg
         b = len(u)
-        from_expert = np.zeros(b, bool)
-        if not explore:
-            return self.to_w(u), from_expert
         std = c.noise_std + (c.noise_std_final - c.noise_std) * np.clip(progress, 0.0, 1.0)
         z = rng.standard_normal(b)
-        if c.noise == "ou":  # Ornstein-Uhlenbeck: x <- x - theta x + std z, per env
+        if c.noise == NoiseKind.ou:  # Ornstein-Uhlenbeck: x <- x - theta x + std z, per env
             x = self.ou_state[:b]
             x += -c.ou_theta * x + std * z
             noise = x.copy()
         else:
             noise = std * z
-        u = np.clip(u + noise, -1.0, 1.0)
-        if self.guided:
-            coin = rng.random(b)
-            z_e = rng.standard_normal(b)
-            from_expert = np.isfinite(expert_w) & (coin < self.epsilon(progress))
-            u_e = np.clip(self.to_unit(self.expert_request_w(np.nan_to_num(expert_w))) + c.expert_noise_std * z_e,
-                          -1.0, 1.0)
-            u = np.where(from_expert, u_e, u)
-        request = self.to_w(u)
-        if self.guided and c.expert_noise_std == 0.0:
-            # executed exactly as the expert asked (no round trip through unit actions)
-            request = np.where(from_expert, self.expert_request_w(np.nan_to_num(expert_w)), request)
-        return request, from_expert
+        return np.clip(u + noise, -1.0, 1.0)
 
     def reset_noise(self) -> None:
         self.ou_state[:] = 0.0
 
-    # ---------------------------------------------------------------- learning
-    def update(self, buf: ReplayBuffer, rng: np.random.Generator, beta: float, progress: float) -> dict:
-        c = self.cfg
-        rows, batch, weights = buf.sample(c.batch_size, rng, beta)
-        obs = torch.as_tensor(batch["obs"])
-        u = torch.as_tensor(batch["action"])
-        reward = torch.as_tensor(batch["reward"])
-        next_obs = torch.as_tensor(batch["next_obs"])
-        done = torch.as_tensor(batch["done"])
-        w = torch.as_tensor(weights)
+    # ---------------------------------------------------------------- replay
+    def bc_target(self, expert_w: np.ndarray) -> np.ndarray | None:
+        """The expert's action in unit form for the behaviour-cloning column (DDPG: none)."""
+        return None
 
+    def store(self, t: Transition) -> None:
+        m = t.active
+        request, applied = t.request_w[m], t.applied_w[m]
+        target = self.bc_target(t.expert_w[m])
+        self.replay.add(t.obs[m], self.stored_unit(request, applied), t.reward[m], t.next_obs[m], t.done[m], target)
+        moved = self.also_requested(request, applied)
+        if moved.any():
+            self.replay.add(t.obs[m][moved], self.to_unit(request[moved]), t.reward[m][moved], t.next_obs[m][moved],
+                            t.done[m][moved], None if target is None else target[moved])
+
+    def ready(self) -> bool:
+        return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
+
+    # ---------------------------------------------------------------- learning
+    def update(self, rng: np.random.Generator, progress: float) -> dict:
+        c = self.cfg
+        beta = c.per_beta0 + (1.0 - c.per_beta0) * min(1.0, progress)
+        rows, batch, weights = self.replay.sample(c.batch_size, rng, beta)
+        obs = torch.as_tensor(batch["obs"])
+        td = self._critic_step(obs, batch, torch.as_tensor(weights))
+        pre = self.actor.net(obs).squeeze(-1)
+        pi = torch.tanh(pre)
+        actor_loss = -self.critic(obs, pi).mean()
+        # saturation guard: beyond |pre| = 2.5 (u = +-0.987) tanh has no gradient left and the actor
+        # would stay stuck at a bound (e.g. never starting the engine); zero inside that range
+        actor_loss = actor_loss + (pre.abs() - 2.5).clamp(min=0.0).pow(2).mean()
+        extra, bc_loss = self._actor_loss_extra(obs, pi, batch, progress)
+        if extra is not None:
+            actor_loss = actor_loss + extra
+        self.actor_opt.zero_grad()
+        actor_loss.backward()
+        if c.grad_clip > 0:
+            nn.utils.clip_grad_norm_(self.actor.parameters(), c.grad_clip)
+        self.actor_opt.step()
+        with torch.no_grad():  # soft target updates
+            for p, tp in zip(self.actor.parameters(), self.actor_target.parameters(), strict=True):
+                tp.lerp_(p, c.tau)
+            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
+                tp.lerp_(p, c.tau)
+        self.replay.update_priorities(rows, td.detach().numpy())
+        return {"critic_loss": self._last_critic_loss, "actor_loss": actor_loss.item(), "bc_loss": bc_loss}
+
+    def _critic_step(self, obs: torch.Tensor, batch: dict, w: torch.Tensor) -> torch.Tensor:
+        """One critic step on the TD target; returns the TD errors (for the priorities)."""
+        c = self.cfg
+        u = torch.as_tensor(batch["action"])
+        next_obs = torch.as_tensor(batch["next_obs"])
         with torch.no_grad():
-            target = reward + c.gamma * (1.0 - done) * self.critic_target(next_obs, self.actor_target(next_obs))
+            target = torch.as_tensor(batch["reward"]) + c.gamma * (1.0 - torch.as_tensor(batch["done"])) \
+                * self.critic_target(next_obs, self.actor_target(next_obs))
         td = target - self.critic(obs, u)
         critic_loss = (w * td.pow(2)).mean()
         self.critic_opt.zero_grad()
@@ -213,56 +240,22 @@ class DDPG:
         if c.grad_clip > 0:
             nn.utils.clip_grad_norm_(self.critic.parameters(), c.grad_clip)
         self.critic_opt.step()
+        self._last_critic_loss = critic_loss.item()
+        return td
 
-        pre = self.actor.net(obs).squeeze(-1)
-        pi = torch.tanh(pre)
-        actor_loss = -self.critic(obs, pi).mean()
-        # saturation guard: beyond |pre| = 2.5 (u = +-0.987) tanh has no gradient left and the actor
-        # would stay stuck at a bound (e.g. never starting the engine); zero inside that range
-        actor_loss = actor_loss + (pre.abs() - 2.5).clamp(min=0.0).pow(2).mean()
-        bc_loss = torch.zeros(())
-        bc_w = self.bc_weight(progress)
-        if bc_w > 0.0:
-            expert = torch.as_tensor(batch["expert"])
-            has = torch.isfinite(expert)
-            u_e = torch.nan_to_num(expert)
-            if c.bc_q_filter:
-                with torch.no_grad():
-                    has &= self.critic(obs, u_e) >= self.critic(obs, pi)
-            n = has.sum().clamp(min=1)
-            bc_loss = ((pi - u_e).pow(2) * has).sum() / n
-            actor_loss = actor_loss + bc_w * bc_loss
-        self.actor_opt.zero_grad()
-        actor_loss.backward()
-        if c.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.actor.parameters(), c.grad_clip)
-        self.actor_opt.step()
-
-        with torch.no_grad():  # soft target updates
-            for p, tp in zip(self.actor.parameters(), self.actor_target.parameters(), strict=True):
-                tp.lerp_(p, c.tau)
-            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
-                tp.lerp_(p, c.tau)
-
-        buf.update_priorities(rows, td.detach().numpy())
-        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(), "bc_loss": bc_loss.item()}
-
-    def bc_weight(self, progress: float) -> float:
-        c = self.cfg
-        if not self.guided or c.bc_weight <= 0.0:
-            return 0.0
-        if c.bc_decay:
-            return float(c.bc_weight * (c.expert_eps_base ** progress if c.expert_eps_decay else 1.0))
-        return float(c.bc_weight)
+    def _actor_loss_extra(self, obs: torch.Tensor, pi: torch.Tensor, batch: dict,
+                          progress: float) -> tuple[torch.Tensor | None, float]:
+        """A term added to the actor loss and its value for the curve (DDPG: none, 0)."""
+        return None, 0.0
 
     # ---------------------------------------------------------------- state
-    def state_dict(self) -> dict:
+    def state(self) -> dict:
         return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
                 "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
                 "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-                "ou_state": self.ou_state.copy()}
+                "ou_state": self.ou_state.copy(), "replay": self.replay.state_dict()}
 
-    def load_state_dict(self, d: dict) -> None:
+    def load_state(self, d: dict) -> None:
         self.actor.load_state_dict(d["actor"])
         self.critic.load_state_dict(d["critic"])
         self.actor_target.load_state_dict(d["actor_target"])
@@ -270,9 +263,7 @@ class DDPG:
         self.actor_opt.load_state_dict(d["actor_opt"])
         self.critic_opt.load_state_dict(d["critic_opt"])
         self.ou_state[...] = d["ou_state"]
+        self.replay.load_state_dict(d["replay"])
 
-    def policy_network(self) -> nn.Module:
-        return self.actor
-
-    def policy_meta(self) -> dict:
-        return {"kind": "actor", **self.amap.meta()}
+    def export(self) -> tuple[nn.Module, dict]:
+        return self.actor, {"kind": "actor", **self.amap.meta()}

@@ -15,8 +15,10 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from hevems_cli.agents.base import Transition
 from hevems_cli.agents.ddpg import mlp
 from hevems_cli.agents.replay import ReplayBuffer
+from hevems_cli.configs.train import DQLConfig
 
 
 class QNetwork(nn.Module):
@@ -33,9 +35,9 @@ class QNetwork(nn.Module):
 
 
 class DQL:
-    def __init__(self, cfg, obs_dim: int, pe_max_w: float, num_envs: int, guided: bool = False):
-        if cfg.n_actions < 2:
-            raise ValueError(f"agent.n_actions must be >= 2, got {cfg.n_actions}")
+    """Q-network, target network, optimiser and replay of one DQL agent."""
+
+    def __init__(self, cfg: DQLConfig, obs_dim: int, pe_max_w: float, num_envs: int):
         self.cfg = cfg
         if cfg.p_on_min_w > 0.0:
             self.levels_w = np.concatenate([[0.0], np.linspace(cfg.p_on_min_w, pe_max_w, cfg.n_actions - 1)])
@@ -45,24 +47,21 @@ class DQL:
         self.q_target = copy.deepcopy(self.q)
         self.opt = torch.optim.Adam(self.q.parameters(), lr=cfg.lr_critic, fused=True)
         self.n_updates = 0
+        self.replay = ReplayBuffer(obs_dim, cfg.memory_size, 0, cfg.prioritized, cfg.per_alpha, cfg.per_eps)
 
-    def stored_unit(self, request_w: np.ndarray, applied_w: np.ndarray) -> np.ndarray:
+    def level_index(self, request_w: np.ndarray) -> np.ndarray:
         """The requested level's index. A projected power between levels has no index of its own:
         the level asked for is the discrete action, its projection the env's (deterministic)
         response; storing the nearest level instead would leave the Q-values of levels that are
         often infeasible (the highest ones) untrained, and the greedy policy then asks for them."""
         return np.abs(np.asarray(request_w)[:, None] - self.levels_w[None, :]).argmin(axis=1).astype(float)
 
-    def also_requested(self, request_w: np.ndarray, applied_w: np.ndarray) -> np.ndarray:
-        return np.zeros(len(request_w), bool)
-
     def epsilon(self, progress: np.ndarray) -> np.ndarray:
         c = self.cfg
         frac = np.clip(progress / max(c.eps_decay_fraction, 1e-9), 0.0, 1.0)
         return c.eps_start + (c.eps_end - c.eps_start) * frac
 
-    def act(self, obs: np.ndarray, expert_w: np.ndarray, progress: np.ndarray, rng: np.random.Generator,
-            explore: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def act(self, obs, progress, rng, expert_w=None, explore=True) -> tuple[np.ndarray, np.ndarray]:
         with torch.no_grad():
             greedy = self.q(torch.as_tensor(obs, dtype=torch.float32)).argmax(dim=-1).numpy()
         b = len(greedy)
@@ -75,33 +74,43 @@ class DQL:
     def reset_noise(self) -> None:
         pass
 
-    def update(self, buf: ReplayBuffer, rng: np.random.Generator, beta: float, progress: float) -> dict:
+    def store(self, t: Transition) -> None:
+        m = t.active
+        self.replay.add(t.obs[m], self.level_index(t.request_w[m]), t.reward[m], t.next_obs[m], t.done[m])
+
+    def ready(self) -> bool:
+        return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
+
+    def update(self, rng: np.random.Generator, progress: float) -> dict:
         c = self.cfg
-        rows, batch, weights = buf.sample(c.batch_size, rng, beta)
+        beta = c.per_beta0 + (1.0 - c.per_beta0) * min(1.0, progress)
+        rows, batch, weights = self.replay.sample(c.batch_size, rng, beta)
         obs = torch.as_tensor(batch["obs"])
         a = torch.as_tensor(batch["action"]).long()
-        reward = torch.as_tensor(batch["reward"])
         next_obs = torch.as_tensor(batch["next_obs"])
-        done = torch.as_tensor(batch["done"])
-        w = torch.as_tensor(weights)
-
         with torch.no_grad():
             if c.double_q:  # the online net picks, the target net values
                 best = self.q(next_obs).argmax(dim=-1, keepdim=True)
                 next_q = self.q_target(next_obs).gather(1, best).squeeze(1)
             else:
                 next_q = self.q_target(next_obs).max(dim=-1).values
-            target = reward + c.gamma * (1.0 - done) * next_q
+            target = torch.as_tensor(batch["reward"]) + c.gamma * (1.0 - torch.as_tensor(batch["done"])) * next_q
         td = target - self.q(obs).gather(1, a.unsqueeze(1)).squeeze(1)
-        loss = (w * td.pow(2)).mean()
+        loss = (torch.as_tensor(weights) * td.pow(2)).mean()
         self.opt.zero_grad()
         loss.backward()
         if c.grad_clip > 0:
             nn.utils.clip_grad_norm_(self.q.parameters(), c.grad_clip)
         self.opt.step()
-
         self.n_updates += 1
-        with torch.no_grad():  # target network: soft update, or a hard copy every N updates
+        self._update_target()
+        self.replay.update_priorities(rows, td.detach().numpy())
+        return {"critic_loss": loss.item()}
+
+    def _update_target(self) -> None:
+        """Soft update with tau, or a hard copy every target_update_every updates."""
+        c = self.cfg
+        with torch.no_grad():
             if c.target_update_every > 0:
                 if self.n_updates % c.target_update_every == 0:
                     self.q_target.load_state_dict(self.q.state_dict())
@@ -109,21 +118,16 @@ class DQL:
                 for p, tp in zip(self.q.parameters(), self.q_target.parameters(), strict=True):
                     tp.lerp_(p, c.tau)
 
-        buf.update_priorities(rows, td.detach().numpy())
-        return {"critic_loss": loss.item()}
-
-    def state_dict(self) -> dict:
+    def state(self) -> dict:
         return {"q": self.q.state_dict(), "q_target": self.q_target.state_dict(), "opt": self.opt.state_dict(),
-                "n_updates": self.n_updates}
+                "n_updates": self.n_updates, "replay": self.replay.state_dict()}
 
-    def load_state_dict(self, d: dict) -> None:
+    def load_state(self, d: dict) -> None:
         self.q.load_state_dict(d["q"])
         self.q_target.load_state_dict(d["q_target"])
         self.opt.load_state_dict(d["opt"])
         self.n_updates = int(d["n_updates"])
+        self.replay.load_state_dict(d["replay"])
 
-    def policy_network(self) -> nn.Module:
-        return self.q
-
-    def policy_meta(self) -> dict:
-        return {"kind": "q", "levels_w": [float(x) for x in self.levels_w]}
+    def export(self) -> tuple[nn.Module, dict]:
+        return self.q, {"kind": "q", "levels_w": [float(x) for x in self.levels_w]}

@@ -24,12 +24,20 @@ from hevems_cli.tracking import resolve_run
 POLICY_FORMAT = 1
 
 
+def _exported(agent) -> tuple[torch.nn.Module, dict]:
+    """An `Agent`'s `export()`; objects with the older pair `policy_network()` / `policy_meta()`
+    (the eval and export tests' stand-ins) are accepted too."""
+    if hasattr(agent, "export"):
+        return agent.export()
+    return agent.policy_network(), agent.policy_meta()
+
+
 def save_policy(policy_dir: Path, agent, agent_name: str, hidden: list[int], spec: ObsSpec, config: dict) -> Path:
     policy_dir = Path(policy_dir)
-    net = agent.policy_network()
+    net, net_meta = _exported(agent)
     atomic_write(policy_dir / "actor.pt", lambda p: torch.save(net.state_dict(), p))
     meta = {"format": POLICY_FORMAT, "agent": agent_name, "hidden": list(hidden), "obs_dim": spec.dim,
-            "observation": spec.to_dict(), **agent.policy_meta(), "config": config}
+            "observation": spec.to_dict(), **net_meta, "config": config}
     write_json_atomic(policy_dir / "policy.json", meta)
     return policy_dir
 
@@ -54,9 +62,10 @@ class Policy:
 
     @classmethod
     def from_agent(cls, agent, agent_name: str, hidden: list[int], spec: ObsSpec) -> Policy:
+        net, net_meta = agent.export()
         meta = {"agent": agent_name, "hidden": list(hidden), "obs_dim": spec.dim, "observation": spec.to_dict(),
-                **agent.policy_meta()}
-        return cls(agent.policy_network(), meta, "in memory")
+                **net_meta}
+        return cls(net, meta, "in memory")
 
     def observation(self, steps, k: int, soc: float) -> np.ndarray:
         if self._cache is None or self._cache[0] != id(steps):

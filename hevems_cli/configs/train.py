@@ -1,24 +1,85 @@
 """`hev train`: DDPG, expert-guided ("modified") DDPG and DQL (docs/train.md).
 
-`agent` is one typed dataclass for all three algorithms (the YAML of `conf/agent/NAME.yaml`
-chooses values); the seed's values are `conf/experiment/paper.yaml`.
+Each algorithm has its own schema (`DDPGConfig`, `DDPGExpertConfig`, `DQLConfig`, stored in the
+ConfigStore as `schema/agent/NAME`); `conf/agent/NAME.yaml` extends its schema, so `agent=dql`
+types the `agent` node as `DQLConfig` and a DDPG-only key such as `agent.bc_weight` is refused
+at composition. Choices are enums; ranges are checked once, in each dataclass's `__post_init__`
+(OmegaConf builds the objects, so a bad value fails there with a one-line `HevError`).
+
+What a resumed run may change is declared on the fields: `metadata={"resume": "free"}` (that key,
+or the whole node below it), or `{"resume": ("a", "b")}` on a node field (only those sub-keys).
+`resume_free_keys(cfg)` derives the set; every other key is "what is learned" and must match the
+checkpoint's. The seed's values are `conf/experiment/paper.yaml`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import ClassVar
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
 
 from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
+from hevems_cli.errors import HevError
+
+FREE = {"resume": "free"}  # field metadata: may differ between a checkpoint and the run resuming it
+
+
+class AgentName(StrEnum):
+    ddpg = "ddpg"
+    ddpg_expert = "ddpg_expert"
+    dql = "dql"
+
+
+class NoiseKind(StrEnum):
+    gaussian = "gaussian"
+    ou = "ou"  # Ornstein-Uhlenbeck, per env
+
+
+class Shaping(StrEnum):
+    ecms = "ecms"
+    potential = "potential"
+    none = "none"
+
+
+class ShapingValue(StrEnum):
+    engine = "engine"
+    dp = "dp"
+    equivalence = "equivalence"
+
+
+class SocCorrection(StrEnum):
+    dp = "dp"
+    equivalence = "equivalence"
+
+
+class ExpertSource(StrEnum):
+    dp = "dp"
+    logged = "logged"
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise HevError(message)
+
+
+def _check_fraction(node: str, **values: float) -> None:
+    for key, v in values.items():
+        _require(0.0 <= v <= 1.0, f"{node}.{key} must lie in [0, 1], got {v}")
 
 
 @dataclass
 class AgentConfig:
-    """Hyperparameters of one agent. `name`: ddpg | ddpg_expert | dql."""
+    """What every agent has: networks, discount, replay, update ratio. `name` must match the schema
+    (`agent=NAME` chooses both)."""
 
-    name: str = "ddpg_expert"
+    NAME: ClassVar[AgentName | None] = None
+    name: AgentName = MISSING
     hidden: list[int] = field(default_factory=lambda: [64, 64])
-    lr_actor: float = 1e-3  # DDPG actor
     lr_critic: float = 1e-3  # DDPG critic; DQL's Q-network
     gamma: float = 0.0  # the seed's 0.95 is experiment=paper; docs/train.md ("Discount") says why 0
     batch_size: int = 64
@@ -27,32 +88,60 @@ class AgentConfig:
     updates_per_step: float = 0.25  # gradient updates per environment transition
     tau: float = 0.005  # soft target update (DDPG; DQL when target_update_every = 0)
     grad_clip: float = 10.0  # max gradient norm (0: off)
-    # action space (W): requests <= 0 are engine off; a negative low bound gives "off" a band of
-    # the actor's range instead of one point at the edge of its tanh; engine-on requests start at
-    # p_on_min_w (DDPG: a gap in the actor's map; DQL: the first level above 0)
-    action_low_w: float = -6000.0
-    action_high_w: float | None = None  # None: the engine's P_max
+    # engine-on requests start at p_on_min_w (DDPG: a gap in the actor's map; DQL: the first level above 0)
     p_on_min_w: float = 5000.0
-    # exploration noise (DDPG): gaussian | ou; std as a fraction of the half action range,
-    # linearly from noise_std to noise_std_final over training
-    noise: str = "gaussian"
-    noise_std: float = 0.2
-    noise_std_final: float = 0.05
-    ou_theta: float = 0.15
     # replay: uniform or prioritised (sum tree, importance weights annealed from per_beta0 to 1)
     prioritized: bool = False
     per_alpha: float = 0.6
     per_beta0: float = 0.4
     per_eps: float = 1e-3
-    # DQL: Q-network over n_actions engine powers: 0 and n_actions - 1 levels evenly spaced on
-    # [p_on_min_w, P_max] (p_on_min_w = 0: evenly on [0, P_max]); epsilon-greedy
-    n_actions: int = 24
-    eps_start: float = 1.0
-    eps_end: float = 0.02
-    eps_decay_fraction: float = 0.3  # fraction of training over which epsilon falls linearly
-    target_update_every: int = 0  # DQL hard target copy every N updates (0: soft updates with tau)
-    double_q: bool = True
-    # expert guidance (ddpg_expert only; each piece can be switched off for ablation)
+
+    def __post_init__(self) -> None:
+        if self.NAME is not None and self.name != self.NAME:
+            raise HevError(f"agent.name: '{getattr(self.name, 'value', self.name)}' does not match the "
+                           f"{type(self).__name__} schema (choose the agent with agent={self.NAME.value})")
+        for key in ("batch_size", "memory_size"):
+            _require(getattr(self, key) >= 1, f"agent.{key} must be >= 1, got {getattr(self, key)}")
+        _require(0.0 <= self.gamma <= 1.0, f"agent.gamma must lie in [0, 1], got {self.gamma}")
+        _require(0.0 < self.tau <= 1.0, f"agent.tau must lie in (0, 1], got {self.tau}")
+        _require(self.updates_per_step >= 0, f"agent.updates_per_step must be >= 0, got {self.updates_per_step}")
+        _require(self.learning_starts >= 0, f"agent.learning_starts must be >= 0, got {self.learning_starts}")
+        _require(self.lr_critic > 0, f"agent.lr_critic must be > 0, got {self.lr_critic}")
+        _require(bool(self.hidden) and min(self.hidden) >= 1, f"agent.hidden: layer sizes >= 1 needed, got {self.hidden}")
+        _check_fraction("agent", per_alpha=self.per_alpha, per_beta0=self.per_beta0)
+
+
+@dataclass
+class DDPGConfig(AgentConfig):
+    """Conventional DDPG: actor/critic, target networks with soft updates, Gaussian or OU noise."""
+
+    NAME: ClassVar[AgentName] = AgentName.ddpg
+    name: AgentName = AgentName.ddpg
+    lr_actor: float = 1e-3
+    # action space (W): requests <= 0 are engine off; a negative low bound gives "off" a band of
+    # the actor's range instead of one point at the edge of its tanh
+    action_low_w: float = -6000.0
+    action_high_w: float | None = None  # None: the engine's P_max
+    # exploration noise: std as a fraction of the half action range, linearly from noise_std to
+    # noise_std_final over training
+    noise: NoiseKind = NoiseKind.gaussian
+    noise_std: float = 0.2
+    noise_std_final: float = 0.05
+    ou_theta: float = 0.15
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _require(self.lr_actor > 0, f"agent.lr_actor must be > 0, got {self.lr_actor}")
+        _require(self.noise_std >= 0 and self.noise_std_final >= 0, "agent.noise_std and noise_std_final must be >= 0")
+        _check_fraction("agent", ou_theta=self.ou_theta)
+
+
+@dataclass
+class DDPGExpertConfig(DDPGConfig):
+    """The seed's modified DDPG: DDPG plus four switchable guidance pieces (ddpg_expert only)."""
+
+    NAME: ClassVar[AgentName] = AgentName.ddpg_expert
+    name: AgentName = AgentName.ddpg_expert
     expert_eps0: float = 1.0  # epsilon-mixing: P(execute the expert's action) = eps0 * base^p (0: off)
     expert_eps_base: float = 0.001  # the seed's 1 * 0.001^t, t = p = fraction of training done
     expert_eps_decay: bool = True  # false: epsilon stays eps0 (eps0 = 1: the expert drives throughout)
@@ -62,10 +151,41 @@ class AgentConfig:
     bc_decay: bool = True  # scale the BC weight with the same epsilon schedule
     bc_q_filter: bool = True  # clone only where the critic rates the expert's action higher
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_fraction("agent", expert_eps0=self.expert_eps0, expert_eps_base=self.expert_eps_base)
+        _require(self.expert_noise_std >= 0, f"agent.expert_noise_std must be >= 0, got {self.expert_noise_std}")
+        _require(self.bc_weight >= 0, f"agent.bc_weight must be >= 0, got {self.bc_weight}")
+
+
+@dataclass
+class DQLConfig(AgentConfig):
+    """Q-network over n_actions engine powers: 0 and n_actions - 1 levels evenly spaced on
+    [p_on_min_w, P_max] (p_on_min_w = 0: evenly on [0, P_max]); epsilon-greedy."""
+
+    NAME: ClassVar[AgentName] = AgentName.dql
+    name: AgentName = AgentName.dql
+    n_actions: int = 24
+    eps_start: float = 1.0
+    eps_end: float = 0.02
+    eps_decay_fraction: float = 0.3  # fraction of training over which epsilon falls linearly
+    target_update_every: int = 0  # hard target copy every N updates (0: soft updates with tau)
+    double_q: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _require(self.n_actions >= 2, f"agent.n_actions must be >= 2, got {self.n_actions}")
+        _check_fraction("agent", eps_start=self.eps_start, eps_end=self.eps_end)
+        _require(self.target_update_every >= 0, f"agent.target_update_every must be >= 0, got {self.target_update_every}")
+
+
+AGENT_SCHEMAS: dict[AgentName, type[AgentConfig]] = {
+    AgentName.ddpg: DDPGConfig, AgentName.ddpg_expert: DDPGExpertConfig, AgentName.dql: DQLConfig}
+
 
 @dataclass
 class EnvConfig:
-    """Observation features and reward scaling (hevems_cli.env.core)."""
+    """Observation features and reward scaling (hevems_cli.env.core), and the training signal."""
 
     features: list[str] = field(default_factory=lambda: ["speed", "accel", "soc", "p_demand"])
     speed_scale_mps: float = 20.0
@@ -74,15 +194,17 @@ class EnvConfig:
     p_demand_scale_w: float = 20000.0
     reward_scale_g: float = 1.0  # r = -cost_g / reward_scale_g
     dead_end_penalty_g: float = 200.0
-    # training signal only (docs/train.md, "The training signal"); the env's reward is the seed's.
-    # ecms: r + lambda * (SoC_{k+1} - SoC_k) / reward_scale_g, the change of stored charge at its
-    # fuel price; potential: r + gamma Phi(s') - Phi(s), Phi = lambda (SoC - SoC_ref) (Ng et al.
-    # 1999); none: the seed's reward exactly. lambda (g per unit SoC) = shaping_scale * value of:
-    # "engine" (Q * V_oc at the engine's best efficiency: vehicle data only), "dp" (slope of DP's
+    # training signal only (docs/train.md, "The training signal"; hevems_cli.env.shaping); the
+    # env's reward is the seed's. lambda (g per unit SoC) = shaping_scale * value of: "engine"
+    # (Q * V_oc at the engine's best efficiency: vehicle data only), "dp" (slope of DP's
     # fuel-final-SoC curve of the cycle), "equivalence" (the 30 % constant of hevems_cli.metrics)
-    shaping: str = "ecms"
-    shaping_value: str = "engine"
+    shaping: Shaping = Shaping.ecms
+    shaping_value: ShapingValue = ShapingValue.engine
     shaping_scale: float = 0.95
+
+    def __post_init__(self) -> None:
+        _require(self.reward_scale_g > 0, f"env.reward_scale_g must be > 0, got {self.reward_scale_g}")
+        _require(self.shaping_scale >= 0.0, f"env.shaping_scale must be >= 0, got {self.shaping_scale}")
 
 
 @dataclass
@@ -90,27 +212,38 @@ class ExpertConfig:
     """Where ddpg_expert's expert actions come from: `dp` (DP on each training cycle, cached) or
     `logged` (a log's engine-power channel, per step the mean of the step's two samples)."""
 
-    source: str = "dp"
+    source: ExpertSource = ExpertSource.dp
     channel: str = "p_engine_w"
 
 
 @dataclass
 class TrainLoopConfig:
-    episodes: int = 96
+    episodes: int = field(default=96, metadata=FREE)
     cycles: list[str] = field(default_factory=list)  # names as for `cycle=`; empty: the `cycle` node
     num_envs: int = 8  # episodes stepped at once by the vectorised core
-    max_wall_s: float | None = None  # stop after S s (at an episode boundary), checkpoint, resumable
-    checkpoint_every: int = 50  # episodes
+    # stop after S s (at an episode boundary), checkpoint, resumable
+    max_wall_s: float | None = field(default=None, metadata=FREE)
+    checkpoint_every: int = field(default=50, metadata=FREE)  # episodes
     # training episodes start at SoC_0 + U(-spread, spread) (0: all at SoC_0; evaluation always at SoC_0)
     soc_initial_spread: float = 0.1
-    eval_every: int = 1  # greedy evaluation of the actor on the training cycles every N episodes
-    log_every: int = 10  # MLflow flush every N episodes (metrics keep step = episode)
-    threads: int = 1  # torch CPU threads
-    catalog_dir: str = "data/catalog"
-    soc_correction: str = "dp"  # dp: DP's fuel-final-SoC curve; equivalence: constant factor
+    # greedy evaluation of the actor on the training cycles every N episodes
+    eval_every: int = field(default=1, metadata=FREE)
+    log_every: int = field(default=10, metadata=FREE)  # MLflow flush every N episodes (step = episode)
+    threads: int = field(default=1, metadata=FREE)  # torch CPU threads
+    catalog_dir: str = field(default="data/catalog", metadata=FREE)
+    soc_correction: SocCorrection = SocCorrection.dp  # dp: DP's fuel-final-SoC curve; equivalence: constant
     soc_correction_span: float = 0.1  # the DP curve is sampled over SoC_0 +- span
     soc_correction_points: int = 9
-    plots: bool = True
+    plots: bool = field(default=True, metadata=FREE)
+
+    def __post_init__(self) -> None:
+        _require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
+        _require(self.num_envs >= 1, f"train.num_envs must be >= 1, got {self.num_envs}")
+        for key in ("checkpoint_every", "eval_every", "log_every"):
+            _require(getattr(self, key) >= 1, f"train.{key} must be >= 1, got {getattr(self, key)}")
+        _require(0.0 <= self.soc_initial_spread < 0.3,
+                 f"train.soc_initial_spread must lie in [0, 0.3), got {self.soc_initial_spread}")
+        _require(self.max_wall_s is None or self.max_wall_s >= 0, f"train.max_wall_s must be >= 0, got {self.max_wall_s}")
 
 
 @dataclass
@@ -118,14 +251,41 @@ class TrainConfig:
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     cycle: CycleConfig = field(default_factory=CycleConfig)
     problem: ProblemConfig = field(default_factory=ProblemConfig)
-    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig, metadata=FREE)
     seed: int = 0
-    agent: AgentConfig = field(default_factory=AgentConfig)
+    agent: AgentConfig = MISSING  # DDPGConfig | DDPGExpertConfig | DQLConfig, chosen by agent=NAME
     env: EnvConfig = field(default_factory=EnvConfig)
     train: TrainLoopConfig = field(default_factory=TrainLoopConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
-    dp: DPGridConfig = field(default_factory=DPGridConfig)  # the expert's and the reference's DP
-    resume: str | None = None  # a train run id or output dir: continue from its last checkpoint
+    # the expert's and the reference's DP; how it runs and where it caches does not change what is learned
+    dp: DPGridConfig = field(default_factory=DPGridConfig,
+                             metadata={"resume": ("progress", "plots", "cache", "cache_dir")})
+    resume: str | None = field(default=None, metadata=FREE)  # a train run id or output dir: continue from its last checkpoint
 
+
+def resume_free_keys(cfg) -> set[str]:
+    """Dotted config keys a resumed run may change (a key also frees everything below it), from
+    the fields' `resume` metadata of the config object's own classes."""
+    out: set[str] = set()
+    for f in dataclasses.fields(cfg):
+        mark = f.metadata.get("resume")
+        value = getattr(cfg, f.name)
+        if mark == "free":
+            out.add(f.name)
+        elif isinstance(mark, tuple):
+            out.update(f"{f.name}.{k}" for k in mark)
+        elif dataclasses.is_dataclass(value):
+            out.update(f"{f.name}.{k}" for k in resume_free_keys(value))
+    return out
+
+
+def register_agent_schemas(cs: ConfigStore | None = None) -> None:
+    """`schema/agent/NAME`: what `conf/agent/NAME.yaml` extends."""
+    cs = cs or ConfigStore.instance()
+    for name, schema in AGENT_SCHEMAS.items():
+        cs.store(group="schema/agent", name=name.value, node=schema)
+
+
+register_agent_schemas()  # on import, like configs.register_configs imports every stage's schema
 
 SCHEMA = TrainConfig

@@ -1,5 +1,6 @@
-"""The RL environment over the shared powertrain model: a vectorised numba core and a gymnasium
-wrapper (see `core` for the observation, action, reward and projection)."""
+"""The RL environment over the shared powertrain model: a vectorised numba core, reward shaping as
+a wrapper of it (`shaping`), and a gymnasium wrapper (see `core` for the observation, action,
+reward and projection)."""
 
 from hevems_cli.env.core import (
     DEFAULT_FEATURES,
@@ -9,9 +10,11 @@ from hevems_cli.env.core import (
     VecEnv,
     obs_spec,
     observe_batch,
+    play_open_loop,
     run_open_loop,
 )
 from hevems_cli.env.gym_env import HevEnv
+from hevems_cli.env.shaping import ShapedEnv, shape, shaped_reward, shaping_g_per_soc
 
-__all__ = ["DEFAULT_FEATURES", "FEATURES", "HevEnv", "ObsSpec", "TrainingSet", "VecEnv", "obs_spec",
-           "observe_batch", "run_open_loop"]
+__all__ = ["DEFAULT_FEATURES", "FEATURES", "HevEnv", "ObsSpec", "ShapedEnv", "TrainingSet", "VecEnv", "obs_spec",
+           "observe_batch", "play_open_loop", "run_open_loop", "shape", "shaped_reward", "shaping_g_per_soc"]

@@ -262,10 +262,15 @@ def run_open_loop(pt, data: TrainingSet, spec: ObsSpec, problem, cycle: int, eng
                   reward_scale_g: float = 1.0, dead_end_penalty_g: float = 200.0) -> dict:
     """One episode of cycle `cycle` with a fixed engine-power sequence (e.g. DP's or a log's).
     Returns the transitions and totals: obs, applied_w, reward, next_obs, done, fuel_g, soc."""
-    env = VecEnv(pt, data, spec, problem, 1, reward_scale_g, dead_end_penalty_g)
-    n = int(data.length[cycle])
+    return play_open_loop(VecEnv(pt, data, spec, problem, 1, reward_scale_g, dead_end_penalty_g), cycle, engine_w)
+
+
+def play_open_loop(env, cycle: int, engine_w: np.ndarray) -> dict:
+    """`run_open_loop` on a given one-env `VecEnv` or wrapper of one (`reward`: what its `step`
+    returns, e.g. the shaped training signal)."""
+    n = int(env.data.length[cycle])
     obs = env.reset(np.array([cycle]))
-    rec = {"obs": np.zeros((n, spec.dim)), "next_obs": np.zeros((n, spec.dim)), "applied_w": np.zeros(n),
+    rec = {"obs": np.zeros((n, env.spec.dim)), "next_obs": np.zeros((n, env.spec.dim)), "applied_w": np.zeros(n),
            "request_w": np.zeros(n), "reward": np.zeros(n), "done": np.zeros(n, bool), "fuel_g": np.zeros(n),
            "soc": np.zeros(n + 1)}
     rec["soc"][0] = env.soc[0]

@@ -1,0 +1,60 @@
+"""What the training loop needs of an algorithm (`Agent`) and what it hands one per env step
+(`Transition`). Stable-Baselines3's split: the loop steps the env and calls the agent; the agent
+owns its networks, its replay and its exploration, and says what it stores and how it learns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from hevems_cli.errors import HevError
+
+
+class TrainingDivergedError(HevError):
+    """A loss became NaN or infinite: training stops (the run is marked FAILED)."""
+
+
+@dataclass
+class Transition:
+    """One step of B envs: arrays over all envs, `active` says which took the step."""
+
+    obs: np.ndarray
+    request_w: np.ndarray  # what the agent asked for
+    applied_w: np.ndarray  # what the env applied (projected)
+    reward: np.ndarray  # the training signal (shaped when env.shaping is on)
+    next_obs: np.ndarray
+    done: np.ndarray
+    expert_w: np.ndarray  # the expert's engine power for the step (NaN: none)
+    active: np.ndarray
+
+
+class Agent(Protocol):
+    """An algorithm behind `hev train` (DDPG, ddpg_expert, DQL)."""
+
+    def act(self, obs: np.ndarray, progress: np.ndarray, rng: np.random.Generator | None,
+            expert_w: np.ndarray | None = None, explore: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Requested engine power [B] (W) and which envs executed the expert's action."""
+
+    def reset_noise(self) -> None:
+        """A new round of episodes starts (temporally correlated noise restarts)."""
+
+    def store(self, t: Transition) -> None:
+        """Put the step's transitions into the agent's replay (in the agent's action units)."""
+
+    def ready(self) -> bool:
+        """Enough transitions stored to start learning."""
+
+    def update(self, rng: np.random.Generator, progress: float) -> dict[str, float]:
+        """One gradient update; returns its losses."""
+
+    def state(self) -> dict:
+        """Everything to resume exactly: networks, targets, optimisers, replay, noise state."""
+
+    def load_state(self, d: dict) -> None: ...
+
+    def export(self) -> tuple[torch.nn.Module, dict]:
+        """The deployed network and what `policy.json` needs to rebuild it (`kind`, action map)."""

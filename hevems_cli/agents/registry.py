@@ -1,0 +1,29 @@
+"""`agent.name` -> the class behind it. A new algorithm: its config dataclass in
+`hevems_cli.configs.train` (+ `conf/agent/NAME.yaml`), a class with the `Agent` protocol, one line here."""
+
+from __future__ import annotations
+
+from hevems_cli.agents.base import Agent
+from hevems_cli.agents.ddpg import DDPG
+from hevems_cli.agents.ddpg_expert import DDPGExpert
+from hevems_cli.agents.dql import DQL
+from hevems_cli.configs.train import AGENT_SCHEMAS, AgentConfig, AgentName
+from hevems_cli.errors import HevError
+
+AGENTS: dict[AgentName, type] = {AgentName.ddpg: DDPG, AgentName.ddpg_expert: DDPGExpert, AgentName.dql: DQL}
+
+
+def make_agent(agent_cfg: AgentConfig, obs_dim: int, pe_max_w: float, num_envs: int) -> Agent:
+    name = AgentName(agent_cfg.name)
+    if not isinstance(agent_cfg, AGENT_SCHEMAS[name]):
+        raise HevError(f"agent.name: '{name.value}' needs a {AGENT_SCHEMAS[name].__name__}, "
+                       f"got {type(agent_cfg).__name__}")
+    try:
+        return AGENTS[name](agent_cfg, obs_dim, pe_max_w, num_envs)
+    except ValueError as exc:  # the action map's bounds against the engine
+        raise HevError(str(exc)) from exc
+
+
+def is_guided(agent: Agent) -> bool:
+    """Whether the agent takes expert actions (ddpg_expert)."""
+    return isinstance(agent, DDPGExpert)

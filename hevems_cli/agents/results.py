@@ -1,0 +1,90 @@
+"""What a training run reports: the greedy actor on the training cycles (inside the loop through
+the vectorised env, at the end through `model.api.rollout` of the deployed policy), the totals
+over cycles, and the run's summary (docs/train.md, "Outputs")."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hevems_cli.agents.data import TrainingData
+from hevems_cli.agents.policy import Policy
+from hevems_cli.env.core import VecEnv
+from hevems_cli.model.api import rollout, trajectory_figures
+
+
+def greedy_eval(agent, td: TrainingData, spec, cfg) -> list[dict]:
+    """The actor alone, no noise, no expert, on every training cycle at once (the seed's reward)."""
+    c = td.data.n_cycles
+    env = VecEnv(td.pt, td.data, spec, cfg.problem, c, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g)
+    obs = env.reset(np.arange(c))
+    fuel, reward = np.zeros(c), np.zeros(c)
+    dead = np.zeros(c, bool)
+    while env.active.any():
+        request, _ = agent.act(obs, np.zeros(c), None, explore=False)
+        obs, r, _, _, f = env.step(request)
+        fuel += f
+        reward += r
+        dead |= env.dead_end
+    rows = []
+    for i, ref in enumerate(td.refs):
+        soc_n = float(env.soc[i])
+        rows.append({"cycle": ref.name, "fuel_g": fuel[i], "soc_final": soc_n, "total_reward": reward[i],
+                     "fuel_corrected_g": ref.corrected(fuel[i], soc_n), "dp_fuel_g": ref.dp_fuel_g,
+                     "dead_end": bool(dead[i]), "soc_in_range": ref.soc_in_range(soc_n, cfg.train.soc_correction_span)})
+    return rows
+
+
+def totals(rows: list[dict]) -> dict:
+    """Sums over cycles; the gap of the sums (NaN when an episode hit a dead end)."""
+    fuel_c = float(sum(r["fuel_corrected_g"] for r in rows))
+    dp = float(sum(r["dp_fuel_g"] for r in rows))
+    return {"fuel_g": float(sum(r["fuel_g"] for r in rows)), "soc_final": float(rows[0]["soc_final"]),
+            "fuel_corrected_g": fuel_c, "dp_fuel_g": dp,
+            "gap_to_dp_pct": 100.0 * (fuel_c - dp) / dp if dp > 0 and not any(r["dead_end"] for r in rows)
+            else float("nan"),
+            "total_reward": float(sum(r["total_reward"] for r in rows)),
+            "soc_in_range": float(all(r["soc_in_range"] for r in rows))}
+
+
+def policy_rollouts(cfg, td: TrainingData, policy: Policy) -> tuple[list[dict], dict]:
+    """The deployed policy through `model.api.rollout` on each training cycle: per-cycle figures
+    and trajectories (what `hev eval` would see)."""
+    p = cfg.problem
+    rows, trajectories = [], {}
+    for steps, ref in zip(td.data.steps, td.refs, strict=True):
+        traj = rollout(td.pt, steps, policy.controller(steps), p.soc_initial, p.soc_ref, p.delta)
+        fig = trajectory_figures(traj, steps.distance_m, cfg.vehicle.fuel_density_kgpl)
+        trajectories[ref.name] = traj
+        rows.append({"cycle": ref.name, "fuel_g": fig["fuel_g"], "soc_final": fig["soc_final"],
+                     "fuel_corrected_g": ref.corrected(fig["fuel_g"], fig["soc_final"]), "dp_fuel_g": ref.dp_fuel_g,
+                     "total_reward": -float(traj["cost"].sum()) / cfg.env.reward_scale_g,
+                     "dead_end": fig["infeasible_steps"] > 0, "fuel_l_per_100km": fig["fuel_l_per_100km"],
+                     "soc_in_range": ref.soc_in_range(fig["soc_final"], cfg.train.soc_correction_span),
+                     "infeasible_steps": fig["infeasible_steps"]})
+    return rows, trajectories
+
+
+def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: bool) -> dict:
+    """The run's summary from the loop's state and the final rollouts."""
+    tot = totals(rows)
+    summary = {
+        "agent": str(cfg.agent.name), "training_cycles": ",".join(td.data.names), "episodes": state.episode,
+        "episodes_planned": cfg.train.episodes, "stopped_early": stopped_early, "updates": state.updates,
+        "env_steps": state.env_steps, "train_wall_s": state.wall_s,
+        "fuel_g": tot["fuel_g"], "soc_final": tot["soc_final"], "fuel_corrected_g": tot["fuel_corrected_g"],
+        "dp_fuel_g": tot["dp_fuel_g"], "gap_to_dp_pct": tot["gap_to_dp_pct"],
+        "infeasible_steps": int(sum(r["infeasible_steps"] for r in rows)),
+        "soc_correction": str(cfg.train.soc_correction), "soc_in_correction_range": bool(tot["soc_in_range"]),
+    }
+    if len(rows) == 1:
+        summary["fuel_l_per_100km"] = rows[0]["fuel_l_per_100km"]
+    else:
+        for r in rows:
+            for k in ("fuel_g", "soc_final", "fuel_corrected_g", "dp_fuel_g"):
+                summary[f"{r['cycle']}.{k}"] = r[k]
+            summary[f"{r['cycle']}.gap_to_dp_pct"] = 100.0 * (r["fuel_corrected_g"] - r["dp_fuel_g"]) / r["dp_fuel_g"]
+    for pct in (5, 3):
+        hit = state.reached.get(f"{pct}pct")
+        summary[f"episodes_to_{pct}pct"] = hit["episode"] if hit else None
+        summary[f"wall_s_to_{pct}pct"] = hit["wall_s"] if hit else None
+    return summary

@@ -1,0 +1,71 @@
+"""Reward shaping as a wrapper of the vectorised env: the training signal, never the reported reward.
+
+`ShapedEnv(env, lam, mode, gamma, soc_ref)` returns from `step` the shaped reward; everything
+else (observations, `env.reward` = the seed's reward of the last step, `soc`, `cost_g`, ...) is
+the wrapped env's. With lambda the fuel value of one unit of SoC (g, over `reward_scale_g`):
+
+- ecms: r + lambda (SoC' - SoC), the change of stored charge at its fuel price;
+- potential: r + gamma Phi(s') - Phi(s), Phi(s) = lambda (SoC - SoC_ref), Phi = 0 once the
+  episode ended (Ng et al. 1999: the optimal policy is unchanged);
+- none: the env itself (no wrapper).
+
+lambda per training cycle = `env.shaping_scale` * one of: `engine` (the vehicle's
+`model.equivalence.engine_g_per_soc`), `dp` (slope of DP's fuel-final-SoC curve of the cycle),
+`equivalence` (the constant factor of `hevems_cli.metrics`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hevems_cli.configs.train import EnvConfig, Shaping, ShapingValue
+from hevems_cli.model.equivalence import engine_g_per_soc
+
+
+def shaping_g_per_soc(env_cfg: EnvConfig, pt, refs) -> np.ndarray:
+    """lambda (g per unit SoC) per training cycle; `refs` have `g_per_soc` and `g_per_soc_dp()`."""
+    n = len(refs)
+    if env_cfg.shaping == Shaping.none:
+        return np.zeros(n)
+    if env_cfg.shaping_value == ShapingValue.engine:
+        value = np.full(n, engine_g_per_soc(pt))
+    elif env_cfg.shaping_value == ShapingValue.equivalence:
+        value = np.array([r.g_per_soc for r in refs])
+    else:
+        value = np.array([r.g_per_soc_dp() for r in refs])
+    return env_cfg.shaping_scale * value
+
+
+def shaped_reward(mode: Shaping, reward, lam, soc, soc_next, done, gamma: float, soc_ref: float):
+    """The shaped reward of one step (arrays over envs); see the module docstring."""
+    if mode == Shaping.ecms:
+        return reward + lam * (soc_next - soc)
+    phi, phi_next = lam * (soc - soc_ref), np.where(done, 0.0, lam * (soc_next - soc_ref))
+    return reward + gamma * phi_next - phi
+
+
+class ShapedEnv:
+    """A `VecEnv` whose `step` returns the shaped reward (lambda per cycle in reward units)."""
+
+    def __init__(self, env, lam_per_cycle: np.ndarray, mode: Shaping, gamma: float, soc_ref: float):
+        self.env = env
+        self.lam = np.asarray(lam_per_cycle, float)
+        self.mode, self.gamma, self.soc_ref = mode, float(gamma), float(soc_ref)
+
+    def __getattr__(self, name):  # everything but `step` is the wrapped env's
+        return getattr(self.env, name)
+
+    def step(self, request_w: np.ndarray):
+        soc_before = self.env.soc.copy()
+        obs, reward, done, applied_w, fuel_g = self.env.step(request_w)
+        shaped = shaped_reward(self.mode, reward, self.lam[self.env.cyc], soc_before, self.env.soc, done, self.gamma,
+                               self.soc_ref)
+        return obs, shaped, done, applied_w, fuel_g
+
+
+def shape(env, env_cfg: EnvConfig, pt, refs, gamma: float, soc_ref: float):
+    """`env` wrapped for `env_cfg.shaping` (unchanged for `none`)."""
+    if env_cfg.shaping == Shaping.none:
+        return env
+    lam = shaping_g_per_soc(env_cfg, pt, refs) / env_cfg.reward_scale_g  # reward units per unit SoC
+    return ShapedEnv(env, lam, env_cfg.shaping, gamma, soc_ref)
