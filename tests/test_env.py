@@ -10,7 +10,7 @@ import pytest
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.train import EnvConfig
 from hevems_cli.cycles import Cycle
-from hevems_cli.env import HevEnv, TrainingSet, VecEnv, obs_spec, run_open_loop
+from hevems_cli.env import HevEnv, ShapedEnv, TrainingSet, VecEnv, obs_spec, run_open_loop, shape
 from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import PROJECTION_GRID_W, evaluate_actions, prepare_steps, rollout
@@ -195,3 +195,53 @@ def test_bad_requests_fail_in_one_line(pt, two_cycles):
     env.reset(np.array([0]))
     with pytest.raises(HevError, match="engine powers"):
         env.step(np.zeros(3))
+
+
+class _Ref:
+    """What the shaping needs of a cycle's DP reference."""
+
+    def __init__(self, g_per_soc: float, g_per_soc_dp: float):
+        self.g_per_soc, self._dp = g_per_soc, g_per_soc_dp
+
+    def g_per_soc_dp(self) -> float:
+        return self._dp
+
+
+def _shaped_episode(pt, two_cycles, shaping: str, gamma: float):
+    """One episode per cycle with a charge-sustaining feedback, through the wrapper and without it."""
+    data = TrainingSet.from_steps(two_cycles)
+    env_cfg = EnvConfig(features=["speed", "soc"], shaping=shaping, shaping_value="dp", shaping_scale=0.5,
+                        reward_scale_g=2.0)
+    refs = [_Ref(300.0, 1000.0), _Ref(300.0, 3000.0)]
+    env = shape(VecEnv(pt, data, _spec(["speed", "soc"]), PROBLEM, 2, reward_scale_g=2.0), env_cfg, pt, refs, gamma,
+                PROBLEM.soc_ref)
+    env.reset(np.array([0, 1]))
+    raw, signal, socs = np.zeros(2), np.zeros(2), [env.soc.copy()]
+    while env.active.any():
+        active = env.active.copy()
+        request = data.pd[env.step_index()] + 20000.0 * (PROBLEM.soc_ref - env.soc)
+        _, r, _, _, _ = env.step(request)
+        raw += env.reward
+        signal += np.where(active, r, 0.0)
+        socs.append(env.soc.copy())
+    lam = np.array([0.5 * 1000.0, 0.5 * 3000.0]) / 2.0  # shaping_scale * value / reward_scale_g
+    return raw, signal, socs[0], env.soc.copy(), lam
+
+
+def test_ecms_shaping_adds_the_change_of_stored_charge_at_its_fuel_price(pt, two_cycles):
+    """sum_k lam (SoC_{k+1} - SoC_k) telescopes: shaped return = seed's return + lam (SoC_N - SoC_0)."""
+    raw, signal, soc0, soc_n, lam = _shaped_episode(pt, two_cycles, "ecms", 1.0)
+    assert signal == pytest.approx(raw + lam * (soc_n - soc0), rel=1e-9, abs=1e-9)
+
+
+def test_potential_shaping_with_gamma_one_only_shifts_the_return_by_the_start_potential(pt, two_cycles):
+    """Ng et al.: with Phi = 0 after the end, sum_k (Phi(s') - Phi(s)) = -Phi(s_0) whatever the policy."""
+    raw, signal, soc0, _, lam = _shaped_episode(pt, two_cycles, "potential", 1.0)
+    assert signal == pytest.approx(raw - lam * (soc0 - PROBLEM.soc_ref), rel=1e-9, abs=1e-9)
+
+
+def test_no_shaping_is_the_env_itself(pt, two_cycles):
+    data = TrainingSet.from_steps(two_cycles)
+    env = VecEnv(pt, data, _spec(), PROBLEM, 2)
+    assert shape(env, EnvConfig(shaping="none"), pt, [_Ref(1.0, 1.0)] * 2, 0.9, 0.6) is env
+    assert isinstance(shape(env, EnvConfig(), pt, [_Ref(1.0, 1.0)] * 2, 0.9, 0.6), ShapedEnv)

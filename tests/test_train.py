@@ -16,9 +16,11 @@ from typer.testing import CliRunner
 
 from hevems_cli.agents import load_policy
 from hevems_cli.agents.base import TrainingDivergedError
+from hevems_cli.agents.checkpoint import config_dict, flat, learning_differences
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.cli import app
 from hevems_cli.configs import compose_typed
+from hevems_cli.configs.train import resume_free_keys
 from hevems_cli.cycles import Cycle
 from hevems_cli.env.core import VecEnv
 from hevems_cli.errors import HevError
@@ -121,6 +123,39 @@ def test_resume_refuses_a_checkpoint_of_another_config(workdir, small):
         train(_compose(small + ["agent=ddpg", f"resume={workdir}"]), workdir / "c")
 
 
+def _changed(value):
+    """Another value of the same type (what a user could set instead)."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, int | float):
+        return value + 1
+    if isinstance(value, list):
+        return [*value, value[-1] if value else "x"]
+    if value is None:
+        return 7.0
+    return f"{value}_other"
+
+
+@pytest.mark.parametrize("agent", ["ddpg", "ddpg_expert", "dql"])
+def test_what_resume_may_change_is_what_the_schema_marks_free(agent):
+    """(a) every key the schema marks free may change on resume; (b) every other key is refused,
+    checked key by key over the whole flattened config of each agent."""
+    cfg = _compose([f"agent={agent}"])
+    free = resume_free_keys(cfg)
+    assert {"train.episodes", "train.max_wall_s", "resume", "tracking", "dp.cache_dir"} <= free
+    assert not free & {"agent.gamma", "agent.lr_critic", "seed", "env.shaping", "train.num_envs", "dp.soc_step"}
+    old = config_dict(cfg)
+    for key, value in flat(old).items():
+        new = json.loads(json.dumps(old))
+        node = new
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node[p]
+        node[leaf] = _changed(value)
+        is_free = any(key == f or key.startswith(f + ".") for f in free)
+        assert learning_differences(old, new, free) == ([] if is_free else [key]), key
+
+
 def test_nan_loss_stops_training_with_a_clear_error(workdir, small, monkeypatch):
     sample = ReplayBuffer.sample
 
@@ -211,14 +246,20 @@ def test_training_on_a_set_of_cycles(workdir, small):
 
 @pytest.mark.parametrize("override, needle", [
     ("agent.name=ppo", "agent.name"),
+    ("agent=dql agent.name=ddpg", "agent.name"),
+    ("agent=dql agent.bc_weight=5", "agent.bc_weight"),  # a DDPG-only key: not in the DQL schema
+    ("agent=ddpg agent.expert_eps0=0.5", "agent.expert_eps0"),  # ddpg_expert-only
+    ("agent.noise=pink", "agent.noise"),
+    ("env.shaping=ecmz", "env.shaping"),
+    ("agent.gamma=1.5", "agent.gamma"),
     ("train.episodes=0", "train.episodes"),
     ("env.features=[speed,gear]", "env.features"),
     ("train.cycles=[nosuchcycle]", "nosuchcycle"),
     ("expert=logged", "p_engine_w"),
 ])
 def test_bad_input_is_one_line(workdir, override, needle):
-    res = runner.invoke(app, ["train", "experiment=smoke", *short_cycle(workdir), "tracking.enabled=false", override,
-                              f"hydra.run.dir={workdir}/bad"])
+    res = runner.invoke(app, ["train", "experiment=smoke", *short_cycle(workdir), "tracking.enabled=false",
+                              *override.split(), f"hydra.run.dir={workdir}/bad"])
     assert res.exit_code == 2, res.output
     lines = [ln for ln in res.output.splitlines() if ln.startswith("hev train: error:")]
     assert len(lines) == 1 and needle in lines[0], res.output

@@ -60,10 +60,10 @@ def _policies():
     from hevems_cli.agents.ddpg import Actor
     from hevems_cli.agents.dql import QNetwork
     from hevems_cli.agents.policy import Policy
-    from hevems_cli.configs.train import AgentConfig, EnvConfig
+    from hevems_cli.configs.train import DDPGConfig, DQLConfig, EnvConfig
     from hevems_cli.env.core import obs_spec
 
-    a, env = AgentConfig(), EnvConfig()
+    a, env = DDPGConfig(), EnvConfig()
     spec = obs_spec(env, 0.6)
     torch.manual_seed(0)
     base = {"hidden": list(a.hidden), "obs_dim": spec.dim, "observation": spec.to_dict()}
@@ -72,7 +72,7 @@ def _policies():
     actor = Policy(Actor(spec.dim, list(a.hidden), a.action_low_w, hi, p_on),
                    {**base, "agent": "ddpg", "kind": "actor", "action_low_w": a.action_low_w, "action_high_w": hi,
                     "p_on_min_w": p_on})
-    levels = np.linspace(0.0, hi, a.n_actions)
+    levels = np.linspace(0.0, hi, DQLConfig().n_actions)
     q = Policy(QNetwork(spec.dim, list(a.hidden), levels),
                {**base, "agent": "dql", "kind": "q", "levels_w": [float(x) for x in levels]})
     return {"DDPG actor": actor, "DQL Q-network": q}

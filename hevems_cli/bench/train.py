@@ -37,7 +37,7 @@ import torch
 
 from hevems_cli.bench import cpu_name
 from hevems_cli.configs import compose_typed
-from hevems_cli.io import write_json_atomic
+from hevems_cli.io import atomic_write, write_json_atomic
 
 AGENTS = ("ddpg_expert", "ddpg", "dql")
 
@@ -121,9 +121,8 @@ def bench_env(cycle: str, quick: bool) -> list[dict]:
 
 
 def bench_updates(quick: bool) -> list[dict]:
-    from hevems_cli.agents.replay import ReplayBuffer
-    from hevems_cli.agents.train import make_agent
-    from hevems_cli.configs.train import AgentConfig
+    from hevems_cli.agents.registry import make_agent
+    from hevems_cli.configs.train import AGENT_SCHEMAS, AgentName
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
@@ -131,17 +130,15 @@ def bench_updates(quick: bool) -> list[dict]:
     rows = []
     for name in AGENTS:
         for per in (False, True):
-            cfg = AgentConfig(name=name, prioritized=per)
-            agent = make_agent(cfg, 4, 57000.0, 1)
-            buf = ReplayBuffer(4, 20000, 0, per)
+            agent = make_agent(AGENT_SCHEMAS[AgentName(name)](prioritized=per, memory_size=20000), 4, 57000.0, 1)
             m = 20000
-            buf.add(rng.normal(size=(m, 4)), rng.uniform(-1, 1, m) if name != "dql" else rng.integers(0, 24, m),
-                    -rng.random(m), rng.normal(size=(m, 4)), np.zeros(m), rng.uniform(-1, 1, m))
+            agent.replay.add(rng.normal(size=(m, 4)), rng.uniform(-1, 1, m) if name != "dql" else rng.integers(0, 24, m),
+                             -rng.random(m), rng.normal(size=(m, 4)), np.zeros(m), rng.uniform(-1, 1, m))
             for _ in range(50):
-                agent.update(buf, rng, 0.5, 0.1)
+                agent.update(rng, 0.1)
             t0 = time.perf_counter()
             for _ in range(n_updates):
-                agent.update(buf, rng, 0.5, 0.1)
+                agent.update(rng, 0.1)
             rows.append({"agent": name, "replay": "prioritised" if per else "uniform",
                          "updates_per_s": n_updates / (time.perf_counter() - t0)})
     base = rows[2]["updates_per_s"]  # ddpg, uniform
@@ -153,14 +150,21 @@ def bench_updates(quick: bool) -> list[dict]:
 # ---------------------------------------------------------------- 3. convergence
 
 
+def _train(cfg, out: Path) -> dict:
+    """The library's training run (no stage outputs); its learning curve kept under `out`."""
+    from hevems_cli.agents.train import train
+
+    result = train(cfg)
+    atomic_write(out / "learning_curve.csv", lambda q: result.curve.to_csv(q, index=False))
+    return result.summary
+
+
 def _one_run(args) -> dict:
     agent, seed, cycle, overrides, out = args
     os.environ["HEV_NO_PROGRESS"] = "1"
-    from hevems_cli.agents.train import train
-
     cfg = _compose(["experiment=demo", f"agent={agent}", f"cycle={cycle}", f"seed={seed}", "tracking.enabled=false",
-                    "train.plots=true", *overrides])
-    s = train(cfg, Path(out))
+                    *overrides])
+    s = _train(cfg, Path(out))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return {"agent": agent, "seed": seed, "load_at_end": load, "episodes": s["episodes"], "train_wall_s": s["train_wall_s"],
             "updates": s["updates"], "episodes_to_5pct": s["episodes_to_5pct"], "wall_s_to_5pct": s["wall_s_to_5pct"],
@@ -210,11 +214,9 @@ def _print_convergence(title: str, conv: list[dict]) -> dict:
 
 def bench_paper(cycle: str, out_root: Path) -> dict:
     os.environ["HEV_NO_PROGRESS"] = "1"
-    from hevems_cli.agents.train import train
-
     cfg = _compose(["experiment=paper", "agent=ddpg_expert", f"cycle={cycle}", "tracking.enabled=false",
                     "train.max_wall_s=1800", "train.eval_every=50"])
-    s = train(cfg, out_root / "paper_ddpg_expert")
+    s = _train(cfg, out_root / "paper_ddpg_expert")
     return {"episodes": s["episodes"], "episodes_planned": s["episodes_planned"], "train_wall_s": s["train_wall_s"],
             "projected_1000_episodes_s": s["train_wall_s"] / max(s["episodes"], 1) * 1000,
             "gap_to_dp_pct": s["gap_to_dp_pct"], "updates": s["updates"]}
