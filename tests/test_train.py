@@ -221,9 +221,8 @@ def test_hev_train_cli_tracks_episodes_and_writes_a_loadable_policy(workdir):
         assert float(traj["fuel_g"].sum()) == pytest.approx(summary["fuel_g"], rel=1e-12)
     meta = json.loads((out / "policy/policy.json").read_text())
     assert meta["agent"] == "ddpg_expert" and meta["observation"]["features"]
-    # without the output dir the artifact store serves the policy
-    (out / "policy/actor.pt").rename(out / "actor.bak")
-    (out / "policy/policy.json").unlink()
+    # without the output dir's policy the artifact store serves it
+    (out / "policy").rename(out / "policy.bak")
     assert load_policy(run_id).engine_power_w(steps, 5, 0.6) == policy.engine_power_w(steps, 5, 0.6)
 
     # resume by run id, with a larger budget

@@ -112,16 +112,14 @@ class Callback:
 
 
 def train_loop(s: Session, callbacks: Sequence[Callback]) -> bool:
-    """Rounds of episodes until `train.episodes` (or `train.max_wall_s`: True, stopped early)."""
+    """Rounds of episodes until `train.episodes`, or until `train.max_wall_s` is spent (checked
+    after each round, so every session makes progress; returns True: stopped early)."""
     t = s.cfg.train
-    t_session, wall_before = time.perf_counter(), s.state.wall_s
     for cb in callbacks:
         cb.on_start(s)
+    t_session, wall_before = time.perf_counter(), s.state.wall_s
     stopped_early = False
-    while s.state.episode < t.episodes:
-        if t.max_wall_s is not None and time.perf_counter() - t_session >= t.max_wall_s:
-            stopped_early = True
-            break
+    while s.state.episode < t.episodes and not stopped_early:
         stats = run_round(s)
         s.state.wall_s = wall_before + time.perf_counter() - t_session
         before = s.state.episode
@@ -129,6 +127,8 @@ def train_loop(s: Session, callbacks: Sequence[Callback]) -> bool:
         s.state.episode += stats.n
         for cb in callbacks:
             cb.on_round_end(s, before)
+        spent = t.max_wall_s is not None and time.perf_counter() - t_session >= t.max_wall_s
+        stopped_early = spent and s.state.episode < t.episodes
     if stopped_early:
         s.state.wall_s = wall_before + time.perf_counter() - t_session
     for cb in callbacks:
