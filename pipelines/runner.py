@@ -31,7 +31,7 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from hevems_cli import tracking
+from hevems_cli import interrupts, tracking
 from hevems_cli.configs import register_configs
 from hevems_cli.errors import HevError, StageInterrupted
 from hevems_cli.io import write_json_atomic
@@ -54,7 +54,7 @@ def interruptible():
     """SIGTERM and SIGINT raise `StageInterrupted(signum)` inside the block (main thread only)."""
 
     def handler(signum, _frame):
-        raise StageInterrupted(signum)
+        interrupts.deliver(signum)
 
     previous = {}
     for sig in (signal.SIGTERM, signal.SIGINT):

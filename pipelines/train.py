@@ -21,6 +21,7 @@ from hevems_cli.agents.data import TrainingData
 from hevems_cli.agents.loop import Callback, Session
 from hevems_cli.agents.policy import save_policy
 from hevems_cli.configs.train import TrainConfig
+from hevems_cli.errors import StageInterrupted
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.plots import _save, plot_soc, plt
 from hevems_cli.tracking import StageRun
@@ -65,7 +66,14 @@ def train(cfg: TrainConfig, out_dir: Path | None = None, run: StageRun | None = 
     callbacks: list[Callback] = [MetricLogging(run, cfg.train.log_every)]
     if out_dir is not None:
         callbacks.append(Checkpointing(Path(out_dir) / CHECKPOINT, config_dict(cfg), run.run_id))
-    result = library.train(cfg, callbacks, data, checkpoint)
+    try:
+        result = library.train(cfg, callbacks, data, checkpoint)
+    except StageInterrupted as exc:
+        if out_dir is not None and (Path(out_dir) / CHECKPOINT).exists():
+            run.log_artifact(Path(out_dir) / CHECKPOINT, "checkpoints")
+            print(f"hev train: {exc} at the end of a round; checkpoint written, continue with "
+                  f"resume={out_dir}")
+        raise
     run.set_tags({"hev.training_cycles": ",".join(result.data.data.names)})
     summary = result.summary
     if checkpoint is not None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -17,15 +18,17 @@ from typer.testing import CliRunner
 from hevems_cli.agents import load_policy
 from hevems_cli.agents.base import TrainingDivergedError
 from hevems_cli.agents.checkpoint import config_dict, flat, learning_differences
+from hevems_cli.agents.ddpg import DDPG
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.cli import app
 from hevems_cli.configs import compose_typed
 from hevems_cli.configs.train import resume_free_keys
 from hevems_cli.cycles import Cycle
 from hevems_cli.env.core import VecEnv
-from hevems_cli.errors import HevError
+from hevems_cli.errors import HevError, StageInterrupted
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
+from pipelines.runner import interruptible
 from pipelines.train import train
 
 runner = CliRunner()
@@ -91,6 +94,35 @@ def test_killed_and_resumed_run_ends_identical_to_an_uninterrupted_one(workdir, 
     a = pd.read_csv(workdir / "whole/learning_curve.csv").drop(columns=["wall_s"])
     b = pd.read_csv(workdir / "resumed/learning_curve.csv").drop(columns=["wall_s"])
     pd.testing.assert_frame_equal(a, b)
+    assert resumed["fuel_g"] == whole["fuel_g"]
+
+
+def test_sigterm_mid_round_checkpoints_at_the_round_end_and_resumes_identically(workdir, small, monkeypatch):
+    """A scheduler's SIGTERM arrives in the middle of a round (during a gradient update): the loop
+    finishes the round, checkpoints and raises StageInterrupted; resuming from that checkpoint
+    ends exactly where an uninterrupted run ends (weights, curve, fuel)."""
+    ov = small + ["agent=ddpg", "train.episodes=6", "train.num_envs=2", "train.checkpoint_every=100",
+                  "train.eval_every=100", "agent.updates_per_step=0.1"]
+    whole = train(_compose(ov), workdir / "whole")
+    update = DDPG.update
+    calls = {"n": 0}
+
+    def update_then_signal(self, *args):
+        calls["n"] += 1
+        if calls["n"] == 30:  # within the second round (each round stores 2 x 209 transitions)
+            os.kill(os.getpid(), signal.SIGTERM)
+        return update(self, *args)
+
+    monkeypatch.setattr(DDPG, "update", update_then_signal)
+    with pytest.raises(StageInterrupted) as exc, interruptible():
+        train(_compose(ov), workdir / "killed")
+    monkeypatch.setattr(DDPG, "update", update)
+    assert exc.value.exit_code == 128 + signal.SIGTERM
+    episode = torch.load(workdir / "killed/checkpoints/last.pt", weights_only=False)["loop"]["episode"]
+    assert episode in (2, 4) and not (workdir / "killed/policy").exists()
+    resumed = train(_compose(ov + [f"resume={workdir / 'killed'}"]), workdir / "resumed")
+    assert resumed["episodes"] == 6 and resumed["updates"] == whole["updates"]
+    assert _same(_weights(workdir / "whole"), _weights(workdir / "resumed"))
     assert resumed["fuel_g"] == whole["fuel_g"]
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hevems_cli import interrupts
 from hevems_cli.agents.base import Agent, TrainingDivergedError, Transition
 from hevems_cli.agents.data import TrainingData
 from hevems_cli.env.core import ObsSpec
@@ -120,13 +121,18 @@ def train_loop(s: Session, callbacks: Sequence[Callback]) -> bool:
     t_session, wall_before = time.perf_counter(), s.state.wall_s
     stopped_early = False
     while s.state.episode < t.episodes and not stopped_early:
-        stats = run_round(s)
-        s.state.wall_s = wall_before + time.perf_counter() - t_session
-        before = s.state.episode
-        s.state.curve.extend(stats.rows(s.td, s.env, s.state))
-        s.state.episode += stats.n
-        for cb in callbacks:
-            cb.on_round_end(s, before)
+        with interrupts.deferred():  # a SIGTERM waits for the round's end: a whole state to checkpoint
+            stats = run_round(s)
+            s.state.wall_s = wall_before + time.perf_counter() - t_session
+            before = s.state.episode
+            s.state.curve.extend(stats.rows(s.td, s.env, s.state))
+            s.state.episode += stats.n
+            for cb in callbacks:
+                cb.on_round_end(s, before)
+        if interrupts.pending() is not None:
+            for cb in callbacks:
+                cb.on_end(s, True)
+            interrupts.raise_pending()
         spent = t.max_wall_s is not None and time.perf_counter() - t_session >= t.max_wall_s
         stopped_early = spent and s.state.episode < t.episodes
     if stopped_early:
