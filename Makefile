@@ -5,9 +5,9 @@ TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench reproduce clean
+.PHONY: install demo test lint bench reproduce clean wheel
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	# torch first: a bare `torch` requirement would pull a multi-GB CUDA build
@@ -18,7 +18,13 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m pipelines.demo
+	$(BIN)/hev demo
+
+# dist/hevems-<version>-py3-none-any.whl: the package with conf/ and data/ inside (no dependencies);
+# a fresh build/ so that files deleted from the tree do not linger in the wheel
+wheel: $(STAMP)
+	rm -rf build
+	$(BIN)/python -m pip wheel --no-deps --no-build-isolation -w dist .
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -33,4 +39,4 @@ bench: $(STAMP)
 	$(BIN)/hev bench eval
 
 clean:
-	rm -rf outputs multirun mlartifacts mlflow.db .pytest_cache
+	rm -rf outputs multirun mlartifacts mlflow.db .pytest_cache build dist

@@ -20,6 +20,20 @@ app = typer.Typer(
 HYDRA_ARGS = {"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []}
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from hevems_cli import installed_version
+
+        print(f"hev (hevems) {installed_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(version: bool = typer.Option(False, "--version", is_eager=True, callback=_print_version,
+                                          help="print the installed hevems version and exit")) -> None:
+    """hev: energy management of power-split hybrid electric vehicles."""
+
+
 def _stage(name: str, help_text: str):
     def command(ctx: typer.Context) -> None:
         from hevems_cli.stage import run_hydra
@@ -128,6 +142,14 @@ _bench("dp", "DP kernel: numba vs numpy reference on UDDS, and the N*S*A scaling
 _bench("ingest", "Ingest rows/s on an 8-hour 10 Hz log against pandas+openpyxl.")
 _bench("train", "Environment steps/s, updates/s and episodes to reach DP within 5% / 3%.")
 _bench("eval", "Per-step decision latency of exported policies.")
+
+
+@app.command("demo", context_settings=HYDRA_ARGS,
+             help="The whole pipeline on the shipped data (ingest, DP, three agents, eval): the "
+                  "comparison table. `hev demo --help` for its options.")
+def demo(ctx: typer.Context) -> None:
+    module = importlib.import_module("pipelines.demo")
+    raise typer.Exit(module.main(list(ctx.args)))
 
 
 @app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")

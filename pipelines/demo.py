@@ -1,4 +1,4 @@
-"""`make demo`: the whole pipeline, exactly as a user types it.
+"""`hev demo` (what `make demo` runs): the whole pipeline, exactly as a user types it.
 
     hev ingest                                         shipped logs -> data/catalog
     hev dp cycle=cycle1                                DP optimum on the training cycle
@@ -7,7 +7,7 @@
 
 then prints the comparison table and where report.md is. Each stage is a subprocess of `hev`
 (the commands are printed); outputs go under `outputs/demo/<time>/` in the working directory, runs
-into the working directory's MLflow store. `python -m pipelines.demo --help` for the options
+into the working directory's MLflow store. `hev demo --help` for the options
 (a shorter budget, other cycles); `tests/test_pipeline_smoke.py` runs the same code on a short cycle.
 """
 
@@ -120,7 +120,7 @@ def run_demo(plan: DemoPlan, log=print) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m pipelines.demo", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="hev demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--train-cycle", default="cycle1")
     ap.add_argument("--eval-cycle", default="cycle2")
     ap.add_argument("--agents", default=",".join(AGENTS), help="comma-separated (default: %(default)s)")

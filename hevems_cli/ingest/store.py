@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from hevems_cli.io import write_json_atomic, write_parquet_atomic
-from hevems_cli.paths import REPO_ROOT
+from hevems_cli.paths import SHIPPED_ROOT
 
 CATALOG = "catalog.parquet"
 QUARANTINE = "quarantine.json"
@@ -26,10 +26,11 @@ PARQUET_OPTIONS = {"compression": "zstd", "use_dictionary": False, "use_byte_str
 
 
 def file_key(path: Path) -> str:
-    """How a source file is named in the catalog: repository-relative if shipped, else absolute."""
+    """How a source file is named in the catalog: `data/...` if shipped (the same name in a
+    checkout and in an installed wheel), else absolute."""
     p = Path(path).resolve()
     try:
-        return p.relative_to(REPO_ROOT).as_posix()
+        return p.relative_to(SHIPPED_ROOT).as_posix()
     except ValueError:
         return p.as_posix()
 
