@@ -9,6 +9,8 @@ import sys
 
 import typer
 
+from hevems_cli import installed_version
+
 app = typer.Typer(
     help="hev: energy management of power-split hybrid electric vehicles "
     "(ingest logs, DP optimum, DDPG/DQL training, evaluation).",
@@ -22,8 +24,6 @@ HYDRA_ARGS = {"allow_extra_args": True, "ignore_unknown_options": True, "help_op
 
 def _print_version(value: bool) -> None:
     if value:
-        from hevems_cli import installed_version
-
         print(f"hev (hevems) {installed_version()}")
         raise typer.Exit()
 

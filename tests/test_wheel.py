@@ -125,6 +125,7 @@ def test_installed_hev_works_from_an_empty_folder(venv, tmp_path):
     work.mkdir()
 
     assert _run([hev, "--version"], work, env).stdout.split()[-1] == __version__
+    assert _run([hev, "demo", "--help"], work, env).stdout.startswith("usage: hev demo")
 
     listed = {ln.split()[0] for ln in _run([hev, "cycles"], work, env).stdout.splitlines()[1:]}
     standard = {p.stem for p in (DATA_DIR / "cycles" / "standard").glob("*.csv")}
