@@ -15,6 +15,7 @@ import sys
 
 import typer
 
+from hevems_cli import installed_version
 from hevems_cli.errors import HevError
 
 app = typer.Typer(
@@ -26,6 +27,18 @@ app = typer.Typer(
 
 # Hydra parses these arguments; Typer must not touch them (not even --help)
 HYDRA_ARGS = {"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []}
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        print(f"hev (hevems) {installed_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(version: bool = typer.Option(False, "--version", is_eager=True, callback=_print_version,
+                                          help="print the installed hevems version and exit")) -> None:
+    """hev: energy management of power-split hybrid electric vehicles."""
 
 
 def _stage(name: str, help_text: str):
@@ -128,6 +141,15 @@ _bench("dp", "DP kernel: numba vs numpy reference on UDDS, and the N*S*A scaling
 _bench("ingest", "Ingest rows/s on an 8-hour 10 Hz log against pandas+openpyxl.")
 _bench("train", "Environment steps/s, updates/s and episodes to reach DP within 5% / 3%.")
 _bench("eval", "Per-step decision latency of exported policies.")
+
+
+@app.command("demo", context_settings=HYDRA_ARGS,
+             help="The whole pipeline on the shipped data (ingest, DP, three agents, eval): the "
+                  "comparison table. `hev demo --help` for its options.")
+def demo(ctx: typer.Context) -> None:
+    from pipelines import demo as demo_stage  # lazy: see the module docstring
+
+    raise typer.Exit(demo_stage.main(list(ctx.args)))
 
 
 @app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")

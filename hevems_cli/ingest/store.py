@@ -37,17 +37,18 @@ from hevems_cli.catalog import (
 )
 from hevems_cli.errors import InputError
 from hevems_cli.io import write_json_atomic, write_parquet_atomic
-from hevems_cli.paths import REPO_ROOT
+from hevems_cli.paths import SHIPPED_ROOT
 
 # float columns compress poorly with the defaults; zstd + byte-stream-split (no dictionary) saves ~35 %
 PARQUET_OPTIONS = {"compression": "zstd", "use_dictionary": False, "use_byte_stream_split": True}
 
 
 def file_key(path: Path) -> str:
-    """How a source file is named in the catalog: repository-relative if shipped, else absolute."""
+    """How a source file is named in the catalog: `data/...` if shipped (the same name in a
+    checkout and in an installed wheel), else absolute."""
     p = Path(path).resolve()
     try:
-        return p.relative_to(REPO_ROOT).as_posix()
+        return p.relative_to(SHIPPED_ROOT).as_posix()
     except ValueError:
         return p.as_posix()
 
