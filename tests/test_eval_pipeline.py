@@ -185,18 +185,20 @@ def test_eval_stage_end_to_end(workdir, short_csv):
                               f"hydra.run.dir={out}"])
     assert res.exit_code == 0, res.output
     s = json.loads((out / "summary.json").read_text())
-    assert s["cycle"] == "file" and set(s["methods"]) == {"dp", "rule", "ddpg"}
+    assert s["cycle"] == "file" and set(s["methods"]) == {"dp", "rule", "ecms", "ddpg"}
     for m in s["methods"].values():
         for key in ("fuel_g", "fuel_l_per_100km", "mpg", "soc_final", "fuel_corrected_g", "fuel_corrected_equiv_g",
-                    "pct_of_dp", "train_wall_s", "decision_us", "episodes"):
+                    "pct_of_dp", "train_wall_s", "decision_us", "episodes", "cost_total"):
             assert key in m
         assert m["mpg"] == pytest.approx(235.215 / m["fuel_l_per_100km"])
-    dp, rule, ddpg = (s["methods"][k] for k in ("dp", "rule", "ddpg"))
+    dp, rule, ecms, ddpg = (s["methods"][k] for k in ("dp", "rule", "ecms", "ddpg"))
     assert dp["pct_of_dp"] == pytest.approx(100.0)
     # DP is optimal for the SoC-corrected fuel: nothing beats it by more than the interpolation
+    # (not for ECMS: DP's curve prices the SoC_ref penalty, ECMS's fuel-only argmin may run below
+    # SoC_ref and save fuel DP would not; tests/test_ecms.py holds the invariants that are true)
     assert rule["pct_of_dp"] <= 100.5 and ddpg["pct_of_dp"] <= 100.5
     assert ddpg["episodes"] == 7 and ddpg["train_wall_s"] == 90.0 and ddpg["train_cycle"] == "udds"
-    assert ddpg["decision_us"] > 0 and rule["decision_us"] > 0 and dp["decision_us"] is None
+    assert ddpg["decision_us"] > 0 and rule["decision_us"] > 0 and ecms["decision_us"] > 0 and dp["decision_us"] is None
     # trajectories: one per method, readable, consistent with the summary
     for name, m in s["methods"].items():
         df = pd.read_parquet(out / "trajectories" / f"{name}.parquet")

@@ -12,7 +12,7 @@ from hevems_cli.configs.common import (
     check_problem_window,
 )
 from hevems_cli.configs.dp import DPGridConfig
-from hevems_cli.configs.simulate import RuleControllerConfig
+from hevems_cli.configs.simulate import EcmsConfig, RuleControllerConfig
 
 
 @dataclass
@@ -37,6 +37,8 @@ class EvalOptions:
     correction_eta: float = 0.30
     # the rule-based baseline, as in `hev simulate controller=rule`
     rule: RuleControllerConfig = field(default_factory=RuleControllerConfig)
+    # adaptive ECMS, as in `hev simulate controller=ecms` (docs/controllers.md)
+    ecms: EcmsConfig = field(default_factory=EcmsConfig)
     plots: bool = True
 
 

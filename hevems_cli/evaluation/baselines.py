@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from hevems_cli.controllers.ecms import ecms_policy
 from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.solver import DPResult
@@ -86,6 +87,12 @@ def _rule_policy(case: EvalCase):
     return rule_policy(case.cfg.eval.rule, case.steps, case.pt.pe_max_w)
 
 
+def _ecms(case: EvalCase) -> MethodRun:
+    policy = ecms_policy(case.cfg.eval.ecms, case.pt, case.steps, case.cfg.problem)
+    run = closed_loop(case, policy)
+    return MethodRun(run.trajectory, run.timing, {"lambda0_g_per_soc": policy.lambda0_g_per_soc})
+
+
 @dataclass(frozen=True)
 class Baseline:
     name: str
@@ -97,4 +104,5 @@ class Baseline:
 BASELINES: dict[str, Baseline] = {b.name: b for b in (
     Baseline("dp", "black", _dp),
     Baseline("rule", "0.45", policy_baseline(_rule_policy)),
+    Baseline("ecms", "tab:cyan", _ecms),
 )}

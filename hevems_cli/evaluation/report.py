@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from hevems_cli.evaluation.baselines import BASELINES
 from hevems_cli.io import atomic_write
 
 FIGURE_CAPTIONS = {
@@ -59,7 +60,7 @@ def _fmt(key: str | None, fmt: str | None, v) -> str:
 
 def ordered_methods(summary: dict) -> list[str]:
     methods = summary["methods"]
-    head = [n for n in ("dp", "rule") if n in methods]
+    head = [n for n in BASELINES if n in methods]
     return head + [n for n in methods if n not in head]
 
 
@@ -102,9 +103,10 @@ def markdown_table(summary: dict) -> str:
 
 
 def verdicts(summary: dict) -> list[str]:
-    """One honest sentence per learned policy: against DP and against the rule baseline."""
+    """One honest sentence per learned policy: against DP, the rule baseline and adaptive ECMS."""
     methods = summary["methods"]
     rule = methods.get("rule", {}).get("pct_of_dp")
+    ecms = methods.get("ecms", {}).get("pct_of_dp")
     out = []
     for name in ordered_methods(summary):
         m = methods[name]
@@ -121,6 +123,8 @@ def verdicts(summary: dict) -> list[str]:
         if rule is not None:
             verdict = "beats" if pct > rule else "does not beat"
             s += f"; {verdict} the rule-based baseline ({rule:.1f} %)"
+        if ecms is not None:
+            s += f"; {'beats' if pct > ecms else 'does not beat'} adaptive ECMS ({ecms:.1f} %, no training)"
         if not_charge_sustaining(summary, m):
             d = m["soc_final"] - summary["soc_initial"]
             s += (f"; but it is not charge-sustaining (SoC_N − SoC_0 = {d:+.3f}), so this rests on the "
@@ -135,6 +139,8 @@ def verdicts(summary: dict) -> list[str]:
         out.append(s + ".")
     if rule is not None:
         out.append(f"- **rule** (charge-sustaining baseline, SPEC §5): {rule:.1f} % of DP.")
+    if ecms is not None:
+        out.append(f"- **ecms** (adaptive ECMS, vehicle data only, docs/controllers.md): {ecms:.1f} % of DP.")
     return out
 
 
