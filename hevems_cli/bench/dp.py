@@ -37,6 +37,7 @@ from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.problem import make_terminal
 from hevems_cli.dp.solver import Solver
+from hevems_cli.io import write_json_atomic
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain
 
@@ -83,6 +84,42 @@ def _whole_command() -> float:
     return wall
 
 
+def _scaling(pt, udds, problem, repeats: int, quick: bool):
+    """The kernel time as one factor of N * S * A varies from the default; a linear fit of it."""
+    variants = [("N", 342, 0.001, 500.0), ("N", 684, 0.001, 500.0), ("N", 1369, 0.001, 500.0),
+                ("S", 1369, 0.004, 500.0), ("S", 1369, 0.002, 500.0), ("S", 1369, 0.0005, 500.0),
+                ("A", 1369, 0.001, 2000.0), ("A", 1369, 0.001, 1000.0), ("A", 1369, 0.001, 250.0)]
+    if quick:
+        variants = [v for v in variants if v[2] >= 0.001 and v[3] >= 500.0]
+    rows = []
+    print(f"\nscaling (numba, best of {repeats}; one factor varied from the default)")
+    print(f"{'vary':<5} {'N':>5} {'S':>5} {'A':>4} {'N*S*A':>12} {'kernel_s':>9} {'eval/s':>12} {'ns/eval':>8} "
+          f"{'feasible':>9}")
+    for vary, steps_n, soc_step, pe_step in variants:
+        cfg = replace(DEFAULT, soc_step=soc_step, pe_step_w=pe_step)
+        sol = Solver(pt, _head(udds, steps_n), problem, cfg)
+        best, _, _ = _kernel_time(sol, repeats)
+        evals = sol.tables.n * sol.grid.s * sol.grid.a
+        feasible = sol.tables.evaluations * sol.grid.s / evals
+        rows.append({"vary": vary, "steps": sol.tables.n, "soc_points": sol.grid.s, "action_points": sol.grid.a,
+                     "evaluations": evals, "kernel_s": best, "evaluations_per_s": evals / best,
+                     "ns_per_evaluation": best / evals * 1e9, "feasible_fraction": feasible})
+        r = rows[-1]
+        print(f"{vary:<5} {r['steps']:>5} {r['soc_points']:>5} {r['action_points']:>4} {evals:>12,} {best:>9.4f} "
+              f"{r['evaluations_per_s']:>12.3e} {r['ns_per_evaluation']:>8.3f} {feasible:>9.2f}")
+    ns = [r["ns_per_evaluation"] for r in rows]
+    print(f"ns per nominal evaluation: {min(ns):.3f}-{max(ns):.3f} (max/min {max(ns) / min(ns):.2f})")
+    # kernel_s = a * N + b * N*S*A: a fixed cost per step (thread wake-up, knots) plus the sweep
+    x = np.array([[r["steps"], r["evaluations"]] for r in rows], dtype=float)
+    y = np.array([r["kernel_s"] for r in rows])
+    (a_step, b_eval), *_ = np.linalg.lstsq(x, y, rcond=None)
+    resid = float(np.max(np.abs(x @ np.array([a_step, b_eval]) - y) / y))
+    print(f"fit kernel_s = {a_step * 1e6:.1f} us * N + {b_eval * 1e9:.3f} ns * N*S*A "
+          f"(largest relative residual {resid:.0%})")
+
+    return rows, a_step, b_eval, resid
+
+
 def main(json_path: str | None = None, quick: bool = False) -> dict:
     repeats = 3 if quick else 7
     pt = build_powertrain(VehicleConfig())
@@ -115,38 +152,7 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
     print(f"{'numpy':<8} {ref_steps.n:>6} {best_np:>9.4f} {best_np:>9.4f} {fig_np['backward_s']:>11.4f} "
           f"{fig_np['forward_s']:>10.4f} {fig_np['fuel_g']:>8.2f} {1.0:>8.1f}")
 
-    # ---------------------------------------------------------------- scaling
-    variants = [("N", 342, 0.001, 500.0), ("N", 684, 0.001, 500.0), ("N", 1369, 0.001, 500.0),
-                ("S", 1369, 0.004, 500.0), ("S", 1369, 0.002, 500.0), ("S", 1369, 0.0005, 500.0),
-                ("A", 1369, 0.001, 2000.0), ("A", 1369, 0.001, 1000.0), ("A", 1369, 0.001, 250.0)]
-    if quick:
-        variants = [v for v in variants if v[2] >= 0.001 and v[3] >= 500.0]
-    rows = []
-    print(f"\nscaling (numba, best of {repeats}; one factor varied from the default)")
-    print(f"{'vary':<5} {'N':>5} {'S':>5} {'A':>4} {'N*S*A':>12} {'kernel_s':>9} {'eval/s':>12} {'ns/eval':>8} "
-          f"{'feasible':>9}")
-    for vary, steps_n, soc_step, pe_step in variants:
-        cfg = replace(DEFAULT, soc_step=soc_step, pe_step_w=pe_step)
-        sol = Solver(pt, _head(udds, steps_n), problem, cfg)
-        best, _, _ = _kernel_time(sol, repeats)
-        evals = sol.tables.n * sol.grid.s * sol.grid.a
-        feasible = sol.tables.evaluations * sol.grid.s / evals
-        rows.append({"vary": vary, "steps": sol.tables.n, "soc_points": sol.grid.s, "action_points": sol.grid.a,
-                     "evaluations": evals, "kernel_s": best, "evaluations_per_s": evals / best,
-                     "ns_per_evaluation": best / evals * 1e9, "feasible_fraction": feasible})
-        r = rows[-1]
-        print(f"{vary:<5} {r['steps']:>5} {r['soc_points']:>5} {r['action_points']:>4} {evals:>12,} {best:>9.4f} "
-              f"{r['evaluations_per_s']:>12.3e} {r['ns_per_evaluation']:>8.3f} {feasible:>9.2f}")
-    ns = [r["ns_per_evaluation"] for r in rows]
-    print(f"ns per nominal evaluation: {min(ns):.3f}-{max(ns):.3f} (max/min {max(ns) / min(ns):.2f})")
-    # kernel_s = a * N + b * N*S*A: a fixed cost per step (thread wake-up, knots) plus the sweep
-    x = np.array([[r["steps"], r["evaluations"]] for r in rows], dtype=float)
-    y = np.array([r["kernel_s"] for r in rows])
-    (a_step, b_eval), *_ = np.linalg.lstsq(x, y, rcond=None)
-    resid = float(np.max(np.abs(x @ np.array([a_step, b_eval]) - y) / y))
-    print(f"fit kernel_s = {a_step * 1e6:.1f} us * N + {b_eval * 1e9:.3f} ns * N*S*A "
-          f"(largest relative residual {resid:.0%})")
-
+    rows, a_step, b_eval, resid = _scaling(pt, udds, problem, repeats, quick)
     whole = None if quick else _whole_command()
     load1 = os.getloadavg()
     print("")
@@ -165,8 +171,6 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
         "fit_s_per_step": float(a_step), "fit_s_per_evaluation": float(b_eval), "fit_max_rel_residual": resid,
     }
     if json_path:
-        from hevems_cli.io import write_json_atomic
-
         write_json_atomic(Path(json_path), figures)
         print(f"wrote {json_path}")
     return figures
