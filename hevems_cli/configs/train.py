@@ -22,7 +22,13 @@ from typing import ClassVar
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from hevems_cli.configs.common import CycleConfig, ProblemConfig, TrackingConfig, VehicleConfig
+from hevems_cli.configs.common import (
+    CycleConfig,
+    ProblemConfig,
+    TrackingConfig,
+    VehicleConfig,
+    check_problem_window,
+)
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.errors import HevError
 
@@ -261,6 +267,9 @@ class TrainConfig:
     dp: DPGridConfig = field(default_factory=DPGridConfig,
                              metadata={"resume": ("progress", "plots", "cache", "cache_dir")})
     resume: str | None = field(default=None, metadata=FREE)  # a train run id or output dir: continue from its last checkpoint
+
+    def __post_init__(self) -> None:
+        check_problem_window(self.vehicle, self.problem)
 
 
 def resume_free_keys(cfg) -> set[str]:
