@@ -122,6 +122,25 @@ def ui(port: int = typer.Option(5000, help="port of the MLflow UI"),
                                       "--host", host, "--port", str(port)]))
 
 
+@app.command("server")
+def server(port: int = typer.Option(5000, help="TCP port"),
+           backend_store_uri: str = typer.Option(None, help="database of runs: sqlite:///FILE (default "
+                                                 "./mlflow-server.db) or postgresql://USER:PASS@HOST:PORT/DB"),
+           artifacts_destination: str = typer.Option(None, help="where the server keeps artifacts "
+                                                     "(default ./mlartifacts-server)"),
+           host: str = typer.Option("127.0.0.1", help="interface to listen on (no authentication: "
+                                    "keep 127.0.0.1 unless the network is trusted)")) -> None:
+    """Start an MLflow tracking server; stages use it with MLFLOW_TRACKING_URI=http://HOST:PORT."""
+    from hevems_cli import server as server_lib  # lazy: see the module docstring
+
+    try:
+        code = server_lib.serve(port, backend_store_uri, artifacts_destination, host)
+    except HevError as exc:
+        print(f"hev server: error: {exc}", file=sys.stderr)
+        raise typer.Exit(2) from exc
+    raise typer.Exit(code)
+
+
 bench_app = typer.Typer(help="Benchmarks: a table with the machine, the command and the figures.")
 app.add_typer(bench_app, name="bench")
 
@@ -141,6 +160,7 @@ _bench("dp", "DP kernel: numba vs numpy reference on UDDS, and the N*S*A scaling
 _bench("ingest", "Ingest rows/s on an 8-hour 10 Hz log against pandas+openpyxl.")
 _bench("train", "Environment steps/s, updates/s and episodes to reach DP within 5% / 3%.")
 _bench("eval", "Per-step decision latency of exported policies.")
+_bench("scale", "Jobs per minute of a 16-job sweep per launcher; tracking overhead per metric (SQLite, server).")
 
 
 @app.command("demo", context_settings=HYDRA_ARGS,

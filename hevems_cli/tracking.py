@@ -202,11 +202,15 @@ def finish_parent(sweep_dir: Path, status: str, uri: str | None = None) -> None:
         client(uri).set_terminated(parent, status)
 
 
-def experiment_id(client, name: str) -> str:
+def experiment_id(client, name: str, store: str | None = None) -> str:
+    """The id of experiment `name`, created if missing. On a database store its artifacts go to
+    ./mlartifacts/<name>; on a tracking server the server decides (it proxies them), so that a
+    job on another machine uploads through HTTP instead of writing to a path of its own."""
     exp = client.get_experiment_by_name(name)
     if exp is not None:
         return exp.experiment_id
-    artifacts = (Path.cwd() / "mlartifacts" / name).resolve().as_uri()
+    remote = urlparse(tracking_uri(store)).scheme in ("http", "https")
+    artifacts = None if remote else (Path.cwd() / "mlartifacts" / name).resolve().as_uri()
     try:
         return client.create_experiment(name, artifact_location=artifacts)
     except Exception:  # created meanwhile by a parallel job
@@ -360,7 +364,7 @@ def _open_run(stage: str, cfg, out_dir: Path, sweep_dir: Path | None, tags: dict
     exp_name = f"{tcfg.experiment_prefix}-{stage}"
     try:
         mc = client(store)
-        exp_id = experiment_id(mc, exp_name)
+        exp_id = experiment_id(mc, exp_name, store)
         run = mc.create_run(exp_id, tags=run_tags, run_name=tcfg.run_name or f"{stage}-{Path(out_dir).name}")
         sr = StageRun(mc, run.info.run_id, exp_name, store, Path(out_dir))
     except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
@@ -389,7 +393,7 @@ class MultirunParentCallback(Callback):
         sweep_dir.mkdir(parents=True, exist_ok=True)
         check_store(tcfg.uri)
         mc = client(tcfg.uri)
-        exp_id = experiment_id(mc, f"{tcfg.experiment_prefix}-{stage}")
+        exp_id = experiment_id(mc, f"{tcfg.experiment_prefix}-{stage}", tcfg.uri)
         overrides = " ".join(config.hydra.overrides.task)
         run = mc.create_run(
             exp_id,
