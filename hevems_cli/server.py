@@ -88,9 +88,12 @@ def start(port: int, backend_store_uri: str, artifacts_destination: Path, log_fi
     stops it (`stop`), in a `finally`."""
     check_server_args(port, backend_store_uri, artifacts_destination)
     Path(artifacts_destination).mkdir(parents=True, exist_ok=True)
-    out = open(log_file, "ab") if log_file else subprocess.DEVNULL  # noqa: SIM115 (the child owns it)
-    proc = subprocess.Popen(server_command(port, backend_store_uri, artifacts_destination, host),
-                            stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    cmd = server_command(port, backend_store_uri, artifacts_destination, host)
+    if log_file:
+        with open(log_file, "ab") as out:  # the child has its own copy of the descriptor
+            proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    else:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
     url = f"http://{host}:{port}"
     try:
         wait_ready(url, proc)

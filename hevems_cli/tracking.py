@@ -381,8 +381,33 @@ def _finish(sr: StageRun, out_dir: Path, status: str) -> None:
         sr._call("set_terminated", sr.run_id, status)
 
 
+def close_abandoned_sweep(status: str) -> str | None:
+    """A sweep whose launcher never reached `on_multirun_end` (a job process killed under a
+    process launcher, the launcher interrupted): its children left RUNNING by a dead process are
+    marked KILLED and the parent run `status`, so nothing stays RUNNING. Returns the parent id."""
+    sweep = MultirunParentCallback.open_sweep
+    MultirunParentCallback.open_sweep = None
+    if sweep is None:
+        return None
+    sweep_dir, uri = sweep
+    parent = _read_parent(sweep_dir)
+    if not parent:
+        return None
+    mc = client(uri)
+    children = mc.search_runs([mc.get_run(parent).info.experiment_id],
+                              filter_string=f"tags.mlflow.parentRunId = '{parent}' and attributes.status = 'RUNNING'")
+    for run in children:
+        if process_state(run.data.tags) != "alive":
+            mc.set_terminated(run.info.run_id, "KILLED")
+    mc.set_terminated(parent, status)
+    return parent
+
+
 class MultirunParentCallback(Callback):
     """Creates store, experiment and the sweep's parent run once, before any job starts."""
+
+    # (sweep dir, store) of the sweep this process launched, until its end was seen
+    open_sweep: tuple[Path, str | None] | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         stage = config.hydra.job.name
@@ -402,6 +427,7 @@ class MultirunParentCallback(Callback):
             run_name=f"{stage}-sweep-{sweep_dir.name}",
         )
         (sweep_dir / PARENT_FILE).write_text(run.info.run_id)
+        MultirunParentCallback.open_sweep = (sweep_dir, tcfg.uri)
         log.info("MLflow parent run %s for the sweep", run.info.run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
@@ -409,6 +435,7 @@ class MultirunParentCallback(Callback):
         if tcfg is None or not tcfg.enabled:
             return
         parent = _read_parent(Path(config.hydra.sweep.dir))
+        MultirunParentCallback.open_sweep = None
         if not parent:
             return
         mc = client(tcfg.uri)

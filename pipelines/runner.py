@@ -42,6 +42,7 @@ log = logging.getLogger("hev")
 JOB_STATUS = "job_status.json"  # written by every multirun job: what SweepOutcome counts
 EXIT_BAD_INPUT = 2
 EXIT_SWEEP_FAILED = 1
+CHILD_GRACE_S = 60.0  # how long job processes get to checkpoint after a forwarded SIGTERM
 
 
 def _fail(stage: str, msg: str, code: int = EXIT_BAD_INPUT) -> None:
@@ -309,6 +310,75 @@ def run_hydra(stage: str, args: list[str]) -> None:
     sys.argv = [f"hev {stage}", *args]
     SweepOutcome.failed = None
     main = hydra.main(config_path=str(CONF_DIR), config_name=stage, version_base="1.3")(StageTask(stage))
-    main()
+    if not multirun:
+        main()
+        return
+    _run_sweep(stage, main)
     if SweepOutcome.failed and SweepOutcome.failed[0]:
         sys.exit(EXIT_SWEEP_FAILED)
+
+
+def _child_pids() -> list[int]:
+    """The direct children of this process (Linux /proc): a process launcher's job processes."""
+    me, found = os.getpid(), []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == me:
+                found.append(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return found
+
+
+def _forward(signum: int, wait_s: float = CHILD_GRACE_S) -> None:
+    """Pass a signal on to the job processes and give them time to checkpoint and close their runs."""
+    children = _child_pids()
+    for pid in children:
+        try:
+            os.kill(pid, signum)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + wait_s
+    while children and time.monotonic() < deadline:
+        children = [p for p in children if Path(f"/proc/{p}").exists() and _alive(p)]
+        time.sleep(0.2)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _run_sweep(stage: str, main) -> None:
+    """A multirun in the launcher's process: a SIGTERM/SIGINT here is passed on to the job processes
+    of a process launcher (submitit_local, joblib) so they checkpoint and mark their runs KILLED;
+    a sweep that ends without Hydra's end-of-sweep callbacks (a job process killed, a launcher
+    error) closes its parent run and its orphaned children instead of leaving them RUNNING."""
+    status = "FAILED"
+    try:
+        with interruptible():
+            main()
+        status = "FINISHED"
+    except StageInterrupted as exc:
+        status = "KILLED"
+        _forward(exc.signum)
+        print(f"hev {stage}: sweep {exc}; job processes told to stop", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except SystemExit as exc:  # a job of an in-process launcher interrupted (128 + signal), Hydra's error exit
+        status = "KILLED" if isinstance(exc.code, int) and exc.code > 128 else "FAILED"
+        raise
+    finally:
+        if status != "FINISHED":
+            _close_sweep(stage, status)
+
+
+def _close_sweep(stage: str, status: str) -> None:
+    try:
+        parent = tracking.close_abandoned_sweep(status)
+    except Exception as err:  # the store went away too: `hev runs --repair` fixes it later
+        log.warning("could not close the sweep's runs: %s", err)
+        return
+    if parent:
+        print(f"hev sweep: parent run {parent} {status}", file=sys.stderr)
