@@ -9,11 +9,12 @@
    around the default; seconds, nominal evaluations N*S*A per second, nanoseconds per nominal
    evaluation, and a least-squares fit kernel_s = a N + b N S A (a fixed cost per step, thread
    wake-up and the boundary knots, plus a cost per evaluation) with its largest residual.
-3. (not with --quick) the whole `hev dp cycle=udds` command in a fresh process, imports, Hydra,
-   MLflow (a temporary store) and plots included, cache off.
+3. (not with --quick) start-up: the whole `hev dp cycle=udds` command in a fresh process, imports,
+   Hydra, MLflow (a fresh temporary store) and plots included, DP cache off and on (a hit), and on
+   with tracking off; beside `python -c pass` and `python -c "import hevems_cli.cli"` of the same run.
 
 Targets (issue 4), after JIT warm-up on the 2-core machine: kernel <= 0.15 s and >= 8x numpy;
-the whole command under 10 s.
+the whole command under 10 s; issue 12: `hev dp cycle=udds` <= 1.5 s end to end.
 """
 
 from __future__ import annotations
@@ -71,17 +72,46 @@ def _kernel_time(solver: Solver, repeats: int) -> tuple[float, float, dict]:
                                                   "backward_s": res.backward_s, "forward_s": res.forward_s}
 
 
-def _whole_command() -> float:
-    hev = Path(sys.executable).with_name("hev")
-    with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp}/mlflow.db")
-        t0 = time.perf_counter()
-        r = subprocess.run([str(hev), "dp", "cycle=udds", f"hydra.run.dir={tmp}/out", "dp.cache=false",
-                            "dp.progress=false"], cwd=tmp, env=env, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
+def _wall(cmd: list[str], cwd: str, env: dict) -> float:
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
     if r.returncode != 0:
-        raise RuntimeError(f"hev dp cycle=udds failed: {r.stderr.strip()[-500:]}")
+        raise RuntimeError(f"{' '.join(cmd[:3])} failed: {r.stderr.strip()[-500:]}")
     return wall
+
+
+def _startup() -> dict:
+    """Whole-process seconds of `hev dp cycle=udds` (fresh store, numba's on-disk cache warm) with
+    the DP cache off, with it on (a hit: no kernel), and with it on and tracking off, against
+    `python -c pass` and `python -c 'import hevems_cli.cli'` measured in the same run."""
+    hev = str(Path(sys.executable).with_name("hev"))
+    py = sys.executable
+    with tempfile.TemporaryDirectory() as tmp:
+        def env(i: int) -> dict:  # a fresh store for each command: its creation is part of a first run
+            return dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp}/mlflow{i}.db", HEV_NO_PROGRESS="1")
+
+        dp = [hev, "dp", "cycle=udds", "dp.progress=false", f"dp.cache_dir={tmp}/cache"]
+        _wall([*dp, f"hydra.run.dir={tmp}/warm"], tmp, env(0))  # numba cache and DP cache filled
+        out = {
+            "python_pass_s": min(_wall([py, "-c", "pass"], tmp, env(1)) for _ in range(3)),
+            "import_cli_s": _wall([py, "-c", "import hevems_cli.cli"], tmp, env(1)),
+            "hev_dp_udds_uncached_s": _wall([*dp, "dp.cache=false", f"hydra.run.dir={tmp}/a"], tmp, env(2)),
+            "hev_dp_udds_cached_s": _wall([*dp, f"hydra.run.dir={tmp}/b"], tmp, env(3)),
+            "hev_dp_udds_cached_untracked_s": _wall([*dp, "tracking.enabled=false", f"hydra.run.dir={tmp}/c"],
+                                                    tmp, env(4)),
+        }
+    out["ratio_to_python_pass"] = out["hev_dp_udds_cached_s"] / out["python_pass_s"]
+    return out
+
+
+def _print_startup(st: dict) -> None:
+    print("\nstart-up: whole process, seconds (numba cache warm, a fresh MLflow store each)")
+    for key in ("python_pass_s", "import_cli_s", "hev_dp_udds_uncached_s", "hev_dp_udds_cached_s",
+                "hev_dp_udds_cached_untracked_s"):
+        print(f"  {key:<32} {st[key]:>7.2f}   x python -c pass {st[key] / st['python_pass_s']:>7.1f}")
+    print(f"  target hev dp cycle=udds <= 1.5 s: {st['hev_dp_udds_cached_s'] <= 1.5} "
+          f"({st['hev_dp_udds_cached_s']:.2f} s cached, {st['hev_dp_udds_uncached_s']:.2f} s uncached)")
 
 
 def _scaling(pt, udds, problem, repeats: int, quick: bool):
@@ -153,11 +183,12 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
           f"{fig_np['forward_s']:>10.4f} {fig_np['fuel_g']:>8.2f} {1.0:>8.1f}")
 
     rows, a_step, b_eval, resid = _scaling(pt, udds, problem, repeats, quick)
-    whole = None if quick else _whole_command()
+    startup = None if quick else _startup()
+    whole = None if startup is None else startup["hev_dp_udds_uncached_s"]
     load1 = os.getloadavg()
     print("")
-    if whole is not None:
-        print(f"hev dp cycle=udds (fresh process, all included): {whole:.2f} s")
+    if startup is not None:
+        _print_startup(startup)
     print(f"targets: kernel <= 0.15 s: {best_nb <= 0.15} ({best_nb:.3f} s); >= 8x numpy: {speedup >= 8.0} "
           f"({speedup:.1f}x)" + ("" if whole is None else f"; whole command < 10 s: {whole < 10.0} ({whole:.1f} s)"))
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
@@ -167,7 +198,7 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
         "load_average_after": load1, "steps": n, "soc_points": s, "action_points": a, "evaluations": n * s * a,
         "kernel_s_numba": best_nb, "kernel_s_numba_median": med_nb, "kernel_s_numpy": best_np,
         "numpy_steps": ref_steps.n, "speedup": speedup, "fuel_g_numba": fig_nb["fuel_g"],
-        "fuel_g_numpy": fig_np["fuel_g"], "scaling": rows, "hev_dp_udds_wall_s": whole,
+        "fuel_g_numpy": fig_np["fuel_g"], "scaling": rows, "hev_dp_udds_wall_s": whole, "startup": startup,
         "fit_s_per_step": float(a_step), "fit_s_per_evaluation": float(b_eval), "fit_max_rel_residual": resid,
     }
     if json_path:

@@ -1,0 +1,129 @@
+"""`hev bench scale`: how many jobs a sweep gets through, and what tracking costs.
+
+1. Jobs per minute of a 16-job tiny sweep (`hev simulate -m` over 16 values of `problem.delta`
+   on a 209 s cycle, plots off) per launcher: `basic` (one process, jobs in turn, the baseline),
+   `joblib` (one process per core) and `submitit_local` (one process per job; when installed),
+   on the local SQLite store, and joblib against a tracking server (`hev server`). Each sweep is
+   checked: 16 children FINISHED under one FINISHED parent, nothing left RUNNING.
+2. Tracking overhead per logged metric: one metric per call (`log_metric`) and 500 per call
+   (`log_batch`, what `StageRun.log_metric_series` does) against SQLite and the server.
+
+Everything runs in a temporary folder; the server listens on 127.0.0.1 on a free port.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from hevems_cli import server
+from hevems_cli.bench import cpu_name
+from hevems_cli.cycles import Cycle
+from hevems_cli.io import write_json_atomic
+from hevems_cli.tracking import StageRun, client, running_runs
+
+JOBS = 16
+
+
+def _cycle_csv(where: Path) -> Path:
+    path = where / "short.csv"
+    c = Cycle.standard("japan_10_15")
+    pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
+    return path
+
+
+def _sweep(where: Path, launcher: str, uri: str, jobs: int) -> dict:
+    """One sweep in a fresh `hev` process: wall time and what the store recorded."""
+    tag = f"{launcher}-{'server' if uri.startswith('http') else 'sqlite'}"
+    extra = ["hydra.launcher.n_jobs=-1"] if launcher == "joblib" else []
+    deltas = ",".join(str(100 + 10 * i) for i in range(jobs))
+    env = dict(os.environ, MLFLOW_TRACKING_URI=uri, HEV_NO_PROGRESS="1")
+    cmd = [sys.executable, "-m", "hevems_cli.cli", "simulate", "-m", f"hydra/launcher={launcher}", *extra,
+           "cycle=file", f"cycle.path={_cycle_csv(where)}", "plots=false", f"problem.delta={deltas}",
+           f"tracking.experiment_prefix={tag}", f"hydra.sweep.dir={where / tag}"]
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=where, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"{tag} sweep failed: {r.stderr.strip()[-500:]}")
+    mc = client(uri)
+    runs = mc.search_runs([mc.get_experiment_by_name(f"{tag}-simulate").experiment_id], max_results=1000)
+    children = [x for x in runs if "mlflow.parentRunId" in x.data.tags]
+    return {"launcher": launcher, "store": tag.split("-")[1], "jobs": jobs, "wall_s": wall,
+            "jobs_per_min": jobs / wall * 60.0, "children_finished": sum(x.info.status == "FINISHED" for x in children),
+            "runs_recorded": len(runs), "left_running": len(running_runs(mc))}
+
+
+def _metric_overhead(uri: str, n_single: int, n_batch: int) -> dict:
+    """Seconds per metric, one per call and batched, on a fresh run of `uri`."""
+    mc = client(uri)
+    exp = mc.get_experiment_by_name("bench-overhead")
+    exp_id = exp.experiment_id if exp else mc.create_experiment("bench-overhead")
+    run_id = mc.create_run(exp_id).info.run_id
+    t0 = time.perf_counter()
+    for i in range(n_single):
+        mc.log_metric(run_id, "single", float(i), step=i)
+    single = (time.perf_counter() - t0) / n_single
+    sr = StageRun(mc, run_id, "bench-overhead", uri)
+    t0 = time.perf_counter()
+    sr.log_metric_series("batched", np.arange(n_batch, dtype=float))
+    batched = (time.perf_counter() - t0) / n_batch
+    mc.set_terminated(run_id)
+    return {"store": "server" if uri.startswith("http") else "sqlite", "s_per_metric_single": single,
+            "s_per_metric_batched": batched}
+
+
+def _print_tables(sweeps: list[dict], overhead: list[dict]) -> None:
+    base = next(s["jobs_per_min"] for s in sweeps if s["launcher"] == "basic")
+    print(f"\n{'launcher':<15} {'store':<7} {'jobs':>4} {'wall_s':>7} {'jobs/min':>9} {'x basic':>8} "
+          f"{'finished':>9} {'RUNNING':>8}")
+    for s in sweeps:
+        print(f"{s['launcher']:<15} {s['store']:<7} {s['jobs']:>4} {s['wall_s']:>7.1f} {s['jobs_per_min']:>9.1f} "
+              f"{s['jobs_per_min'] / base:>8.2f} {s['children_finished']:>9} {s['left_running']:>8}")
+    print(f"\n{'store':<7} {'ms/metric, 1 per call':>22} {'ms/metric, batched':>19}")
+    for o in overhead:
+        print(f"{o['store']:<7} {o['s_per_metric_single'] * 1e3:>22.3f} {o['s_per_metric_batched'] * 1e3:>19.4f}")
+
+
+def main(json_path: str | None = None, quick: bool = False) -> dict:
+    jobs = 4 if quick else JOBS
+    launchers = ["basic", "joblib"]
+    if importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is not None:
+        launchers.append("submitit_local")
+    load0 = os.getloadavg()
+    command = "hev bench scale" + (" --quick" if quick else "") + (f" --json {json_path}" if json_path else "")
+    print(f"machine: {cpu_name()}, Python {sys.version.split()[0]}")
+    print(f"command: {command}   load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+    with tempfile.TemporaryDirectory() as tmp:
+        where = Path(tmp)
+        sqlite = f"sqlite:///{where / 'mlflow.db'}"
+        sweeps = [_sweep(where, name, sqlite, jobs) for name in launchers]
+        overhead = [_metric_overhead(sqlite, 50 if quick else 200, 5000)]
+        proc, url = server.start(server.free_port(), f"sqlite:///{where / 'server.db'}", where / "artifacts",
+                                 log_file=where / "server.log")
+        try:
+            sweeps.append(_sweep(where, "joblib", url, jobs))
+            overhead.append(_metric_overhead(url, 50 if quick else 200, 5000))
+        finally:
+            server.stop(proc)
+    _print_tables(sweeps, overhead)
+    load1 = os.getloadavg()
+    print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    figures = {"machine": cpu_name(), "command": command, "quick": quick, "load_average_before": load0,
+               "load_average_after": load1, "sweeps": sweeps, "tracking_overhead": overhead}
+    if json_path:
+        write_json_atomic(Path(json_path), figures)
+        print(f"wrote {json_path}")
+    return figures
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main(*sys.argv[1:2])

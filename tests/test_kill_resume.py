@@ -1,0 +1,109 @@
+"""A training job killed at random points (SIGKILL: no chance to clean up; SIGTERM: checkpoint at the
+round's end) and resumed each time from its last checkpoint ends identical to an uninterrupted run:
+same final weights, same learning curve. No run is lost and, after `hev runs --repair`, none is left
+RUNNING.
+
+Real processes, real signals. The kill points are drawn by a seeded generator over the
+uninterrupted run's wall time (so some land in the imports, before any checkpoint). CI kills once
+per signal; `HEV_KILL_POINTS=5` gives the figures of BENCHMARKS.md."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+from hevems_cli.cycles import Cycle
+from hevems_cli.tracking import client, running_runs
+from pipelines import runs as runs_stage
+
+REPO = Path(__file__).resolve().parents[1]
+KILL_POINTS = int(os.environ.get("HEV_KILL_POINTS", "1"))
+SEED = 12
+
+
+def _short_cycle(where: Path) -> Path:
+    path = where / "short.csv"
+    c = Cycle.standard("japan_10_15")
+    pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
+    return path
+
+
+def _train_args(workdir: Path) -> list[str]:
+    return ["train", "experiment=smoke", "cycle=file", f"cycle.path={_short_cycle(workdir)}", "cycle.name=short",
+            "agent=ddpg", "train.episodes=8", "train.checkpoint_every=1", "train.plots=false", "seed=3"]
+
+
+def _start(workdir: Path, out: Path, extra: list[str]) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))),
+               HEV_NO_PROGRESS="1", MLFLOW_TRACKING_URI=f"sqlite:///{workdir / 'mlflow.db'}")
+    return subprocess.Popen([sys.executable, "-m", "hevems_cli.cli", *_train_args(workdir), *extra,
+                             f"hydra.run.dir={out}"], cwd=workdir, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _interrupted_to_the_end(workdir: Path, sig: int, at_s: float, tag: str) -> tuple[Path, int]:
+    """Kill one attempt `at_s` seconds in, then resume from the newest checkpoint until a run
+    finishes; (the finished run's folder, number of processes started)."""
+    latest, attempt = None, 0
+    while True:
+        out = workdir / f"{tag}-{attempt}"
+        proc = _start(workdir, out, [f"resume={latest}"] if latest else [])
+        if attempt == 0:
+            try:
+                proc.wait(timeout=at_s)
+            except subprocess.TimeoutExpired:
+                proc.send_signal(sig)
+        _, err = proc.communicate(timeout=600)
+        attempt += 1
+        if proc.returncode == 0:
+            return out, attempt
+        assert proc.returncode in (128 + sig, -sig), err  # killed: 128+sig (handled) or -sig (SIGKILL)
+        assert "Traceback" not in err, err
+        if (out / "checkpoints" / "last.pt").exists():
+            latest = out
+
+
+def _same_result(a: Path, b: Path) -> None:
+    wa = torch.load(a / "policy/actor.pt", weights_only=True)
+    wb = torch.load(b / "policy/actor.pt", weights_only=True)
+    assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
+    ca = pd.read_csv(a / "learning_curve.csv").drop(columns=["wall_s"])
+    cb = pd.read_csv(b / "learning_curve.csv").drop(columns=["wall_s"])
+    pd.testing.assert_frame_equal(ca, cb)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_killed_at_random_points_and_resumed_is_identical_to_an_uninterrupted_run(workdir, sig):
+    t0 = time.perf_counter()
+    whole = _start(workdir, workdir / "whole", [])
+    _, err = whole.communicate(timeout=600)
+    assert whole.returncode == 0, err
+    wall_s = time.perf_counter() - t0
+    rnd = random.Random(f"{SEED}-{int(sig)}")
+    started = 1
+    for i in range(KILL_POINTS):
+        finished, n = _interrupted_to_the_end(workdir, sig, rnd.uniform(0.2, 0.95) * wall_s, f"k{i}")
+        _same_result(workdir / "whole", finished)
+        started += n
+    assert runs_stage.main(repair=True) == 0  # SIGKILLed runs are orphans: marked KILLED
+    mc = client(f"sqlite:///{workdir / 'mlflow.db'}")
+    assert running_runs(mc) == []
+    runs = mc.search_runs([mc.get_experiment_by_name("hev-train").experiment_id], max_results=1000)
+    assert sum(r.info.status == "FINISHED" for r in runs) == KILL_POINTS + 1
+    assert {r.info.status for r in runs} <= {"FINISHED", "KILLED"}
+    # none lost: every process that got as far as a checkpoint has its run in the store
+    saved = {str(p.parents[1].resolve()) for p in workdir.glob("*/checkpoints/last.pt")}
+    assert saved <= {r.data.tags["hev.output_dir"] for r in runs}
+    assert len(runs) <= started
+    print(f"{signal.Signals(sig).name}: {KILL_POINTS} kill points, {started} processes, "
+          f"statuses {sorted(r.info.status for r in runs)}")
