@@ -4,7 +4,8 @@ same final weights, same learning curve. No run is lost and, after `hev runs --r
 RUNNING.
 
 Real processes, real signals. The kill points are drawn by a seeded generator over the
-uninterrupted run's wall time (so some land in the imports, before any checkpoint). CI kills once
+uninterrupted run's start-up and training times (one in five lands in the imports, before any
+checkpoint; the others after the first checkpoint, in the training loop). CI kills once
 per signal; `HEV_KILL_POINTS=5` gives the figures of BENCHMARKS.md."""
 
 from __future__ import annotations
@@ -50,18 +51,36 @@ def _start(workdir: Path, out: Path, extra: list[str]) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
-def _interrupted_to_the_end(workdir: Path, sig: int, at_s: float, tag: str) -> tuple[Path, int]:
-    """Kill one attempt `at_s` seconds in, then resume from the newest checkpoint until a run
+def _first_checkpoint(proc: subprocess.Popen, out: Path, timeout_s: float = 300.0) -> float:
+    """Seconds until `out` has its first checkpoint (training has started), or until `proc` ends."""
+    t0 = time.perf_counter()
+    while not (out / "checkpoints" / "last.pt").exists() and proc.poll() is None:
+        assert time.perf_counter() - t0 < timeout_s
+        time.sleep(0.02)
+    return time.perf_counter() - t0
+
+
+def _kill_at(proc: subprocess.Popen, out: Path, sig: int, point: tuple[str, float]) -> None:
+    """('start', s): `s` seconds after the start (imports, set-up: before any checkpoint);
+    ('train', s): `s` seconds after the first checkpoint (in the training loop)."""
+    phase, delay = point
+    if phase == "train":
+        _first_checkpoint(proc, out)
+    try:
+        proc.wait(timeout=delay)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(sig)
+
+
+def _interrupted_to_the_end(workdir: Path, sig: int, point: tuple[str, float], tag: str) -> tuple[Path, int]:
+    """Kill the first attempt at `point`, then resume from the newest checkpoint until a run
     finishes; (the finished run's folder, number of processes started)."""
     latest, attempt = None, 0
     while True:
         out = workdir / f"{tag}-{attempt}"
         proc = _start(workdir, out, [f"resume={latest}"] if latest else [])
         if attempt == 0:
-            try:
-                proc.wait(timeout=at_s)
-            except subprocess.TimeoutExpired:
-                proc.send_signal(sig)
+            _kill_at(proc, out, sig, point)
         _, err = proc.communicate(timeout=600)
         attempt += 1
         if proc.returncode == 0:
@@ -86,13 +105,18 @@ def _same_result(a: Path, b: Path) -> None:
 def test_killed_at_random_points_and_resumed_is_identical_to_an_uninterrupted_run(workdir, sig):
     t0 = time.perf_counter()
     whole = _start(workdir, workdir / "whole", [])
+    startup_s = _first_checkpoint(whole, workdir / "whole")
     _, err = whole.communicate(timeout=600)
     assert whole.returncode == 0, err
-    wall_s = time.perf_counter() - t0
+    training_s = time.perf_counter() - t0 - startup_s
     rnd = random.Random(f"{SEED}-{int(sig)}")
-    started = 1
+    started, points = 1, []
     for i in range(KILL_POINTS):
-        finished, n = _interrupted_to_the_end(workdir, sig, rnd.uniform(0.2, 0.8) * wall_s, f"k{i}")
+        # one point in five during start-up, the others spread over the training loop
+        point = (("start", rnd.uniform(0.3, 0.9) * startup_s) if rnd.random() < 0.2
+                 else ("train", rnd.uniform(0.0, 0.8) * training_s))
+        points.append(f"{point[0]}+{point[1]:.2f}s")
+        finished, n = _interrupted_to_the_end(workdir, sig, point, f"k{i}")
         _same_result(workdir / "whole", finished)
         started += n
     assert runs_stage.main(repair=True) == 0  # SIGKILLed runs are orphans: marked KILLED
@@ -106,5 +130,5 @@ def test_killed_at_random_points_and_resumed_is_identical_to_an_uninterrupted_ru
     saved = {str(p.parents[1].resolve()) for p in workdir.glob("*/checkpoints/last.pt")}
     assert saved <= {r.data.tags["hev.output_dir"] for r in runs}
     assert len(runs) <= started
-    print(f"{signal.Signals(sig).name}: {KILL_POINTS} kill points, {started} processes, "
-          f"statuses {sorted(r.info.status for r in runs)}")
+    print(f"{signal.Signals(sig).name}: {KILL_POINTS} kill points {points}, {started} processes, "
+          f"statuses {sorted(r.info.status for r in runs)}, training {training_s:.1f} s")
