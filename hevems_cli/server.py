@@ -48,6 +48,14 @@ def server_command(port: int, backend_store_uri: str, artifacts_destination: Pat
             "--workers", str(workers)]
 
 
+def server_env() -> dict[str, str]:
+    """The server's environment: MLflow 3's GenAI job runner off unless asked for (it starts about
+    ten huey worker processes that tracking never uses)."""
+    env = dict(os.environ)
+    env.setdefault("MLFLOW_SERVER_ENABLE_JOB_EXECUTION", "false")
+    return env
+
+
 def check_server_args(port: int, backend_store_uri: str, artifacts_destination: Path) -> None:
     """One line naming the option, before a server is started with arguments it cannot use."""
     if not 0 < port < 65536:
@@ -91,9 +99,11 @@ def start(port: int, backend_store_uri: str, artifacts_destination: Path, log_fi
     cmd = server_command(port, backend_store_uri, artifacts_destination, host)
     if log_file:
         with open(log_file, "ab") as out:  # the child has its own copy of the descriptor
-            proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+            proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=server_env(),
+                                    start_new_session=True)
     else:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, env=server_env(),
+                                start_new_session=True)
     url = f"http://{host}:{port}"
     try:
         wait_ready(url, proc)
@@ -129,7 +139,7 @@ def serve(port: int, backend_store_uri: str | None, artifacts_destination: str |
     dest.mkdir(parents=True, exist_ok=True)
     print(f"hev server: MLflow tracking server on http://{host}:{port} (store {store}, artifacts {dest.resolve()})")
     print(f"hev server: use it with  export MLFLOW_TRACKING_URI=http://{host}:{port}")
-    proc = subprocess.Popen(server_command(port, store, dest, host), start_new_session=True)
+    proc = subprocess.Popen(server_command(port, store, dest, host), env=server_env(), start_new_session=True)
     signal.signal(signal.SIGTERM, _raise_interrupt)  # stop the server's own process group too
     try:
         return proc.wait()
