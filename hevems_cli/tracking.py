@@ -58,6 +58,9 @@ def client(uri: str | None = None):
 
     # "Creating initial MLflow database tables..." on every fresh store: noise on a stage's stderr
     logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    # against a server MLflow prints "View run ... at: URL" on stdout at every run's end; a stage's
+    # stdout is its own ("hev STAGE: wrote ...")
+    os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")
     return MlflowClient(tracking_uri=tracking_uri(uri))
 
 

@@ -76,6 +76,7 @@ def test_dp_and_a_two_job_train_sweep_against_the_server(tracking_server, tmp_pa
     cycle = ["cycle=file", f"cycle.path={cyc}", "cycle.name=short"]
     dp = _hev(["dp", *cycle, "dp.progress=false", f"hydra.run.dir={tmp_path}/dp"], tmp_path, url)
     assert dp.returncode == 0, dp.stderr
+    assert "View run" not in dp.stdout  # MLflow's own line on a server run's end is kept off stdout
     sweep = _hev(["train", "-m", "experiment=smoke", *cycle, "train.plots=false", "train.episodes=2", "train.log_every=1",
                   "seed=0,1", f"hydra.sweep.dir={tmp_path}/sweep"], tmp_path, url)
     assert sweep.returncode == 0, sweep.stderr
