@@ -82,33 +82,37 @@ def _wall(cmd: list[str], cwd: str, env: dict) -> float:
 
 
 def _startup() -> dict:
-    """Whole-process seconds of `hev dp cycle=udds` (fresh store, numba's on-disk cache warm) with
-    the DP cache off, with it on (a hit: no kernel), and with it on and tracking off, against
+    """Whole-process seconds of `hev dp cycle=udds` (numba's on-disk cache warm, an existing store)
+    with the DP cache off, with it on (a hit: no kernel), with it on and tracking off, and on a
+    new store (its tables created), against
     `python -c pass` and `python -c 'import hevems_cli.cli'` measured in the same run."""
     hev = str(Path(sys.executable).with_name("hev"))
     py = sys.executable
     with tempfile.TemporaryDirectory() as tmp:
-        def env(i: int) -> dict:  # a fresh store for each command: its creation is part of a first run
+        def env(i: int) -> dict:  # store i: 0 the steady-state one, a new number a fresh store
             return dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp}/mlflow{i}.db", HEV_NO_PROGRESS="1")
 
         dp = [hev, "dp", "cycle=udds", "dp.progress=false", f"dp.cache_dir={tmp}/cache"]
-        _wall([*dp, f"hydra.run.dir={tmp}/warm"], tmp, env(0))  # numba cache and DP cache filled
+        # numba's cache, the DP cache and the store (env 0, the steady state) filled
+        _wall([*dp, f"hydra.run.dir={tmp}/warm"], tmp, env(0))
         out = {
             "python_pass_s": min(_wall([py, "-c", "pass"], tmp, env(1)) for _ in range(3)),
             "import_cli_s": _wall([py, "-c", "import hevems_cli.cli"], tmp, env(1)),
-            "hev_dp_udds_uncached_s": _wall([*dp, "dp.cache=false", f"hydra.run.dir={tmp}/a"], tmp, env(2)),
-            "hev_dp_udds_cached_s": _wall([*dp, f"hydra.run.dir={tmp}/b"], tmp, env(3)),
+            "hev_dp_udds_uncached_s": _wall([*dp, "dp.cache=false", f"hydra.run.dir={tmp}/a"], tmp, env(0)),
+            "hev_dp_udds_cached_s": _wall([*dp, f"hydra.run.dir={tmp}/b"], tmp, env(0)),
             "hev_dp_udds_cached_untracked_s": _wall([*dp, "tracking.enabled=false", f"hydra.run.dir={tmp}/c"],
-                                                    tmp, env(4)),
+                                                    tmp, env(0)),
+            # the first run on a new mlflow.db also creates its tables (MLflow's migrations)
+            "hev_dp_udds_cached_fresh_store_s": _wall([*dp, f"hydra.run.dir={tmp}/d"], tmp, env(5)),
         }
     out["ratio_to_python_pass"] = out["hev_dp_udds_cached_s"] / out["python_pass_s"]
     return out
 
 
 def _print_startup(st: dict) -> None:
-    print("\nstart-up: whole process, seconds (numba cache warm, a fresh MLflow store each)")
+    print("\nstart-up: whole process, seconds (numba cache warm, an existing MLflow store unless 'fresh')")
     for key in ("python_pass_s", "import_cli_s", "hev_dp_udds_uncached_s", "hev_dp_udds_cached_s",
-                "hev_dp_udds_cached_untracked_s"):
+                "hev_dp_udds_cached_untracked_s", "hev_dp_udds_cached_fresh_store_s"):
         print(f"  {key:<32} {st[key]:>7.2f}   x python -c pass {st[key] / st['python_pass_s']:>7.1f}")
     print(f"  target hev dp cycle=udds <= 1.5 s: {st['hev_dp_udds_cached_s'] <= 1.5} "
           f"({st['hev_dp_udds_cached_s']:.2f} s cached, {st['hev_dp_udds_uncached_s']:.2f} s uncached)")
