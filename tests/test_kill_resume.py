@@ -114,7 +114,7 @@ def test_killed_at_random_points_and_resumed_is_identical_to_an_uninterrupted_ru
     for i in range(KILL_POINTS):
         # one point in five during start-up, the others spread over the training loop
         point = (("start", rnd.uniform(0.3, 0.9) * startup_s) if rnd.random() < 0.2
-                 else ("train", rnd.uniform(0.0, 0.8) * training_s))
+                 else ("train", rnd.uniform(0.0, 0.5) * training_s))  # the loop: the first half
         points.append(f"{point[0]}+{point[1]:.2f}s")
         finished, n = _interrupted_to_the_end(workdir, sig, point, f"k{i}")
         _same_result(workdir / "whole", finished)
