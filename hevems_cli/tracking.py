@@ -58,6 +58,9 @@ def client(uri: str | None = None):
 
     # "Creating initial MLflow database tables..." on every fresh store: noise on a stage's stderr
     logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    # against a server MLflow prints "View run ... at: URL" on stdout at every run's end; a stage's
+    # stdout is its own ("hev STAGE: wrote ...")
+    os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")
     return MlflowClient(tracking_uri=tracking_uri(uri))
 
 
@@ -202,11 +205,15 @@ def finish_parent(sweep_dir: Path, status: str, uri: str | None = None) -> None:
         client(uri).set_terminated(parent, status)
 
 
-def experiment_id(client, name: str) -> str:
+def experiment_id(client, name: str, store: str | None = None) -> str:
+    """The id of experiment `name`, created if missing. On a database store its artifacts go to
+    ./mlartifacts/<name>; on a tracking server the server decides (it proxies them), so that a
+    job on another machine uploads through HTTP instead of writing to a path of its own."""
     exp = client.get_experiment_by_name(name)
     if exp is not None:
         return exp.experiment_id
-    artifacts = (Path.cwd() / "mlartifacts" / name).resolve().as_uri()
+    remote = urlparse(tracking_uri(store)).scheme in ("http", "https")
+    artifacts = None if remote else (Path.cwd() / "mlartifacts" / name).resolve().as_uri()
     try:
         return client.create_experiment(name, artifact_location=artifacts)
     except Exception:  # created meanwhile by a parallel job
@@ -360,7 +367,7 @@ def _open_run(stage: str, cfg, out_dir: Path, sweep_dir: Path | None, tags: dict
     exp_name = f"{tcfg.experiment_prefix}-{stage}"
     try:
         mc = client(store)
-        exp_id = experiment_id(mc, exp_name)
+        exp_id = experiment_id(mc, exp_name, store)
         run = mc.create_run(exp_id, tags=run_tags, run_name=tcfg.run_name or f"{stage}-{Path(out_dir).name}")
         sr = StageRun(mc, run.info.run_id, exp_name, store, Path(out_dir))
     except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
@@ -377,8 +384,33 @@ def _finish(sr: StageRun, out_dir: Path, status: str) -> None:
         sr._call("set_terminated", sr.run_id, status)
 
 
+def close_abandoned_sweep(status: str) -> str | None:
+    """A sweep whose launcher never reached `on_multirun_end` (a job process killed under a
+    process launcher, the launcher interrupted): its children left RUNNING by a dead process are
+    marked KILLED and the parent run `status`, so nothing stays RUNNING. Returns the parent id."""
+    sweep = MultirunParentCallback.open_sweep
+    MultirunParentCallback.open_sweep = None
+    if sweep is None:
+        return None
+    sweep_dir, uri = sweep
+    parent = _read_parent(sweep_dir)
+    if not parent:
+        return None
+    mc = client(uri)
+    children = mc.search_runs([mc.get_run(parent).info.experiment_id],
+                              filter_string=f"tags.mlflow.parentRunId = '{parent}' and attributes.status = 'RUNNING'")
+    for run in children:
+        if process_state(run.data.tags) != "alive":
+            mc.set_terminated(run.info.run_id, "KILLED")
+    mc.set_terminated(parent, status)
+    return parent
+
+
 class MultirunParentCallback(Callback):
     """Creates store, experiment and the sweep's parent run once, before any job starts."""
+
+    # (sweep dir, store) of the sweep this process launched, until its end was seen
+    open_sweep: tuple[Path, str | None] | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         stage = config.hydra.job.name
@@ -389,7 +421,7 @@ class MultirunParentCallback(Callback):
         sweep_dir.mkdir(parents=True, exist_ok=True)
         check_store(tcfg.uri)
         mc = client(tcfg.uri)
-        exp_id = experiment_id(mc, f"{tcfg.experiment_prefix}-{stage}")
+        exp_id = experiment_id(mc, f"{tcfg.experiment_prefix}-{stage}", tcfg.uri)
         overrides = " ".join(config.hydra.overrides.task)
         run = mc.create_run(
             exp_id,
@@ -398,6 +430,7 @@ class MultirunParentCallback(Callback):
             run_name=f"{stage}-sweep-{sweep_dir.name}",
         )
         (sweep_dir / PARENT_FILE).write_text(run.info.run_id)
+        MultirunParentCallback.open_sweep = (sweep_dir, tcfg.uri)
         log.info("MLflow parent run %s for the sweep", run.info.run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
@@ -405,6 +438,7 @@ class MultirunParentCallback(Callback):
         if tcfg is None or not tcfg.enabled:
             return
         parent = _read_parent(Path(config.hydra.sweep.dir))
+        MultirunParentCallback.open_sweep = None
         if not parent:
             return
         mc = client(tcfg.uri)
