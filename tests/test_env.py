@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
-from hevems_cli.configs.train import EnvConfig
+from hevems_cli.configs.train import EnvConfig, Shaping
 from hevems_cli.cycles import Cycle
 from hevems_cli.env import HevEnv, ShapedEnv, TrainingSet, VecEnv, obs_spec, run_open_loop, shape
+from hevems_cli.env.shaping import shaped_reward
 from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import PROJECTION_GRID_W, evaluate_actions, prepare_steps, rollout
@@ -207,11 +208,11 @@ class _Ref:
         return self._dp
 
 
-def _shaped_episode(pt, two_cycles, shaping: str, gamma: float):
+def _shaped_episode(pt, two_cycles, shaping: str, gamma: float, **env_kw):
     """One episode per cycle with a charge-sustaining feedback, through the wrapper and without it."""
     data = TrainingSet.from_steps(two_cycles)
     env_cfg = EnvConfig(features=["speed", "soc"], shaping=shaping, shaping_value="dp", shaping_scale=0.5,
-                        reward_scale_g=2.0)
+                        reward_scale_g=2.0, **env_kw)
     refs = [_Ref(300.0, 1000.0), _Ref(300.0, 3000.0)]
     env = shape(VecEnv(pt, data, _spec(["speed", "soc"]), PROBLEM, 2, reward_scale_g=2.0), env_cfg, pt, refs, gamma,
                 PROBLEM.soc_ref)
@@ -238,6 +239,35 @@ def test_potential_shaping_with_gamma_one_only_shifts_the_return_by_the_start_po
     """Ng et al.: with Phi = 0 after the end, sum_k (Phi(s') - Phi(s)) = -Phi(s_0) whatever the policy."""
     raw, signal, soc0, _, lam = _shaped_episode(pt, two_cycles, "potential", 1.0)
     assert signal == pytest.approx(raw - lam * (soc0 - PROBLEM.soc_ref), rel=1e-9, abs=1e-9)
+
+
+def test_feedback_shaping_by_hand_is_the_integral_of_the_adaptive_ecms_price():
+    """lambda(s) = 363 + 2000 (0.61 - s) from s = 0.58 to 0.59: mean price 363 + 2000 * 0.025 = 413 g,
+    times dSoC 0.01 = 4.13 g added to the step's reward of -5 g."""
+    r = shaped_reward(Shaping.feedback, np.array([-5.0]), 363.0, np.array([0.58]), np.array([0.59]),
+                      np.array([False]), 0.0, 0.6, k_p=2000.0, target=0.61)
+    assert r == pytest.approx([-5.0 + 4.13], abs=1e-12)
+    # charging above the target is worth less: 363 + 2000 * (0.61 - 0.625) = 333 g per unit SoC
+    r = shaped_reward(Shaping.feedback, np.array([0.0]), 363.0, np.array([0.62]), np.array([0.63]),
+                      np.array([False]), 0.0, 0.6, k_p=2000.0, target=0.61)
+    assert r == pytest.approx([3.33], abs=1e-12)
+
+
+def test_feedback_shaping_telescopes_to_the_potential_difference(pt, two_cycles):
+    """sum_k Phi(SoC_{k+1}) - Phi(SoC_k) = Phi(SoC_N) - Phi(SoC_0), Phi(s) = lam d - k_p / 2 d^2,
+    d = s - (SoC_ref + offset), k_p in reward units (2000 g / reward_scale_g 2)."""
+    raw, signal, soc0, soc_n, lam = _shaped_episode(pt, two_cycles, "feedback", 0.0, shaping_k_p_g=2000.0,
+                                                    shaping_soc_offset=0.01)
+    target, k_p = PROBLEM.soc_ref + 0.01, 1000.0
+    phi = lambda s: lam * (s - target) - 0.5 * k_p * (s - target) ** 2  # noqa: E731
+    assert np.all(np.abs(soc_n - soc0) > 1e-4)  # the episode moved the SoC, so the terms are not trivial
+    assert signal == pytest.approx(raw + phi(soc_n) - phi(soc0), rel=1e-9, abs=1e-9)
+
+
+def test_feedback_shaping_without_gain_is_ecms_shaping(pt, two_cycles):
+    ecms = _shaped_episode(pt, two_cycles, "ecms", 0.0)
+    feedback = _shaped_episode(pt, two_cycles, "feedback", 0.0, shaping_k_p_g=0.0, shaping_soc_offset=0.05)
+    assert feedback[1] == pytest.approx(ecms[1], rel=1e-12, abs=1e-12)
 
 
 def test_no_shaping_is_the_env_itself(pt, two_cycles):

@@ -335,3 +335,17 @@ def test_training_episodes_start_at_spread_socs_and_are_corrected_from_there(wor
     row = curve.iloc[0]
     same = corrected_fuel_equivalence(row["fuel_g"], row["soc_final"], row["soc_initial"], 1.0)
     assert np.sign(row["fuel_corrected_g"] - row["fuel_g"]) == np.sign(same - row["fuel_g"])
+
+
+def test_summary_cost_total_is_the_policys_eq10_cost_and_dp_cost_total_is_hev_dps(workdir, small):
+    """cost_total: the deployed policy's seed Eq. 10 cost, i.e. the sum of its written trajectory's
+    cost column; dp_cost_total: what `hev dp` reports as cost_total on the same cycle and grid."""
+    s = train(_compose(small + ["agent=dql"]), workdir / "cost")
+    traj = pd.read_parquet(workdir / "cost/trajectory_short.parquet")
+    assert s["cost_total"] == pytest.approx(float(traj["cost"].sum()), rel=1e-12)
+    assert s["cost_total"] >= s["fuel_g"]  # Eq. 10 adds a non-negative SoC term to the fuel
+    res = runner.invoke(app, ["dp", *short_cycle(workdir), "dp.soc_step=0.002", "dp.pe_step_w=1000.0",
+                              "dp.progress=false", "tracking.enabled=false", f"hydra.run.dir={workdir}/dp"])
+    assert res.exit_code == 0, res.output
+    dp = json.loads((workdir / "dp/summary.json").read_text())
+    assert s["dp_cost_total"] == pytest.approx(dp["cost_total"], rel=1e-9)

@@ -46,6 +46,12 @@ def totals(rows: list[dict]) -> dict:
             "soc_in_range": float(all(r["soc_in_range"] for r in rows))}
 
 
+def dp_cost_g(ref) -> float:
+    """DP's seed Eq. 10 cost on the cycle (its running cost; the terminal cost of DP's default hard
+    band is 0 on its trajectory, so this is `hev dp`'s cost_total)."""
+    return float(ref.dp_trajectory["cost"].sum()) if ref.dp_trajectory is not None else float("nan")
+
+
 def policy_rollouts(cfg, td: TrainingData, policy: Policy) -> tuple[list[dict], dict]:
     """The deployed policy through `model.api.rollout` on each training cycle: per-cycle figures
     and trajectories (what `hev eval` would see)."""
@@ -58,6 +64,7 @@ def policy_rollouts(cfg, td: TrainingData, policy: Policy) -> tuple[list[dict], 
         rows.append({"cycle": ref.name, "fuel_g": fig["fuel_g"], "soc_final": fig["soc_final"],
                      "fuel_corrected_g": ref.corrected(fig["fuel_g"], fig["soc_final"]), "dp_fuel_g": ref.dp_fuel_g,
                      "total_reward": -float(traj["cost"].sum()) / cfg.env.reward_scale_g,
+                     "cost_g": float(traj["cost"].sum()), "dp_cost_g": dp_cost_g(ref),
                      "dead_end": fig["infeasible_steps"] > 0, "fuel_l_per_100km": fig["fuel_l_per_100km"],
                      "soc_in_range": ref.soc_in_range(fig["soc_final"], cfg.train.soc_correction_span),
                      "infeasible_steps": fig["infeasible_steps"]})
@@ -73,6 +80,8 @@ def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: boo
         "env_steps": state.env_steps, "train_wall_s": state.wall_s,
         "fuel_g": tot["fuel_g"], "soc_final": tot["soc_final"], "fuel_corrected_g": tot["fuel_corrected_g"],
         "dp_fuel_g": tot["dp_fuel_g"], "gap_to_dp_pct": tot["gap_to_dp_pct"],
+        # the seed's own objective (Eq. 10), summed over the training cycles, beside DP's
+        "cost_total": float(sum(r["cost_g"] for r in rows)), "dp_cost_total": float(sum(r["dp_cost_g"] for r in rows)),
         "infeasible_steps": int(sum(r["infeasible_steps"] for r in rows)),
         "soc_correction": str(cfg.train.soc_correction), "soc_in_correction_range": bool(tot["soc_in_range"]),
     }
@@ -80,7 +89,7 @@ def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: boo
         summary["fuel_l_per_100km"] = rows[0]["fuel_l_per_100km"]
     else:
         for r in rows:
-            for k in ("fuel_g", "soc_final", "fuel_corrected_g", "dp_fuel_g"):
+            for k in ("fuel_g", "soc_final", "fuel_corrected_g", "dp_fuel_g", "cost_g", "dp_cost_g"):
                 summary[f"{r['cycle']}.{k}"] = r[k]
             summary[f"{r['cycle']}.gap_to_dp_pct"] = 100.0 * (r["fuel_corrected_g"] - r["dp_fuel_g"]) / r["dp_fuel_g"]
     for pct in (5, 3):

@@ -48,6 +48,7 @@ class NoiseKind(StrEnum):
 
 class Shaping(StrEnum):
     ecms = "ecms"
+    feedback = "feedback"
     potential = "potential"
     none = "none"
 
@@ -207,10 +208,18 @@ class EnvConfig:
     shaping: Shaping = Shaping.ecms
     shaping_value: ShapingValue = ShapingValue.engine
     shaping_scale: float = 0.95
+    # shaping=feedback: the price of charge rises below the target as in adaptive ECMS,
+    # lambda(SoC) = lambda + k_p (target - SoC), target = problem.soc_ref + shaping_soc_offset
+    # (above SoC_ref, so the seed's delta term below SoC_ref is seldom paid)
+    shaping_k_p_g: float = 2000.0  # g per unit SoC per unit SoC
+    shaping_soc_offset: float = 0.01
 
     def __post_init__(self) -> None:
         _require(self.reward_scale_g > 0, f"env.reward_scale_g must be > 0, got {self.reward_scale_g}")
         _require(self.shaping_scale >= 0.0, f"env.shaping_scale must be >= 0, got {self.shaping_scale}")
+        _require(self.shaping_k_p_g >= 0.0, f"env.shaping_k_p_g must be >= 0, got {self.shaping_k_p_g}")
+        _require(abs(self.shaping_soc_offset) < 0.2,
+                 f"env.shaping_soc_offset must lie in (-0.2, 0.2), got {self.shaping_soc_offset}")
 
 
 @dataclass

@@ -5,6 +5,11 @@ else (observations, `env.reward` = the seed's reward of the last step, `soc`, `c
 the wrapped env's. With lambda the fuel value of one unit of SoC (g, over `reward_scale_g`):
 
 - ecms: r + lambda (SoC' - SoC), the change of stored charge at its fuel price;
+- feedback: r + Phi(SoC') - Phi(SoC) with Phi(s) = lambda (s - t) - k_p / 2 (s - t)^2, the integral
+  of adaptive ECMS's price lambda(s) = lambda + k_p (t - s) (t = SoC_ref + `env.shaping_soc_offset`):
+  charge is worth more below the target and less above it, so a greedy (gamma = 0) agent learns
+  the adaptive-ECMS argmin of the seed's own step cost. k_p = 0 is `ecms`. Over an episode the
+  terms telescope to Phi(SoC_N) - Phi(SoC_0);
 - potential: r + gamma Phi(s') - Phi(s), Phi(s) = lambda (SoC - SoC_ref), Phi = 0 once the
   episode ended (Ng et al. 1999: the optimal policy is unchanged);
 - none: the env itself (no wrapper).
@@ -36,10 +41,21 @@ def shaping_g_per_soc(env_cfg: EnvConfig, pt, refs) -> np.ndarray:
     return env_cfg.shaping_scale * value
 
 
-def shaped_reward(mode: Shaping, reward, lam, soc, soc_next, done, gamma: float, soc_ref: float):
-    """The shaped reward of one step (arrays over envs); see the module docstring."""
+def feedback_potential(soc, lam, k_p: float, target: float):
+    """Phi(SoC) of `feedback` shaping: the integral from `target` of lambda + k_p (target - s) ds."""
+    d = soc - target
+    return lam * d - 0.5 * k_p * d * d
+
+
+def shaped_reward(mode: Shaping, reward, lam, soc, soc_next, done, gamma: float, soc_ref: float,
+                  k_p: float = 0.0, target: float | None = None):
+    """The shaped reward of one step (arrays over envs); see the module docstring. `k_p` and
+    `target` (default `soc_ref`) are used by `feedback` only."""
     if mode == Shaping.ecms:
         return reward + lam * (soc_next - soc)
+    if mode == Shaping.feedback:
+        t = soc_ref if target is None else target
+        return reward + feedback_potential(soc_next, lam, k_p, t) - feedback_potential(soc, lam, k_p, t)
     phi, phi_next = lam * (soc - soc_ref), np.where(done, 0.0, lam * (soc_next - soc_ref))
     return reward + gamma * phi_next - phi
 
@@ -47,10 +63,13 @@ def shaped_reward(mode: Shaping, reward, lam, soc, soc_next, done, gamma: float,
 class ShapedEnv:
     """A `VecEnv` whose `step` returns the shaped reward (lambda per cycle in reward units)."""
 
-    def __init__(self, env, lam_per_cycle: np.ndarray, mode: Shaping, gamma: float, soc_ref: float):
+    def __init__(self, env, lam_per_cycle: np.ndarray, mode: Shaping, gamma: float, soc_ref: float,
+                 k_p: float = 0.0, target: float | None = None):
         self.env = env
         self.lam = np.asarray(lam_per_cycle, float)
         self.mode, self.gamma, self.soc_ref = mode, float(gamma), float(soc_ref)
+        self.k_p = float(k_p)  # reward units per unit SoC per unit SoC (feedback only)
+        self.target = float(soc_ref if target is None else target)
 
     def __getattr__(self, name):  # everything but `step` is the wrapped env's
         return getattr(self.env, name)
@@ -59,7 +78,7 @@ class ShapedEnv:
         soc_before = self.env.soc.copy()
         obs, reward, done, applied_w, fuel_g = self.env.step(request_w)
         shaped = shaped_reward(self.mode, reward, self.lam[self.env.cyc], soc_before, self.env.soc, done, self.gamma,
-                               self.soc_ref)
+                               self.soc_ref, self.k_p, self.target)
         return obs, shaped, done, applied_w, fuel_g
 
 
@@ -68,4 +87,5 @@ def shape(env, env_cfg: EnvConfig, pt, refs, gamma: float, soc_ref: float):
     if env_cfg.shaping == Shaping.none:
         return env
     lam = shaping_g_per_soc(env_cfg, pt, refs) / env_cfg.reward_scale_g  # reward units per unit SoC
-    return ShapedEnv(env, lam, env_cfg.shaping, gamma, soc_ref)
+    k_p = env_cfg.shaping_k_p_g / env_cfg.reward_scale_g if env_cfg.shaping == Shaping.feedback else 0.0
+    return ShapedEnv(env, lam, env_cfg.shaping, gamma, soc_ref, k_p, soc_ref + env_cfg.shaping_soc_offset)
