@@ -205,13 +205,14 @@ class EnvConfig:
     # env's reward is the seed's. lambda (g per unit SoC) = shaping_scale * value of: "engine"
     # (Q * V_oc at the engine's best efficiency: vehicle data only), "dp" (slope of DP's
     # fuel-final-SoC curve of the cycle), "equivalence" (the 30 % constant of hevems_cli.metrics)
-    shaping: Shaping = Shaping.ecms
+    shaping: Shaping = Shaping.feedback
     shaping_value: ShapingValue = ShapingValue.engine
     shaping_scale: float = 0.95
-    # shaping=feedback: the price of charge rises below the target as in adaptive ECMS,
+    # shaping=feedback (default): the price of charge rises below the target as in adaptive ECMS,
     # lambda(SoC) = lambda + k_p (target - SoC), target = problem.soc_ref + shaping_soc_offset
-    # (above SoC_ref, so the seed's delta term below SoC_ref is seldom paid)
-    shaping_k_p_g: float = 2000.0  # g per unit SoC per unit SoC
+    # (above SoC_ref, so the seed's delta term below SoC_ref is seldom paid); measured in
+    # docs/train.md, "Charge-sustaining agents"
+    shaping_k_p_g: float = 4000.0  # g per unit SoC per unit SoC
     shaping_soc_offset: float = 0.01
 
     def __post_init__(self) -> None:
