@@ -275,3 +275,10 @@ def test_no_shaping_is_the_env_itself(pt, two_cycles):
     env = VecEnv(pt, data, _spec(), PROBLEM, 2)
     assert shape(env, EnvConfig(shaping="none"), pt, [_Ref(1.0, 1.0)] * 2, 0.9, 0.6) is env
     assert isinstance(shape(env, EnvConfig(), pt, [_Ref(1.0, 1.0)] * 2, 0.9, 0.6), ShapedEnv)
+
+
+@pytest.mark.parametrize("bad, key", [({"shaping_k_p_g": -1.0}, "env.shaping_k_p_g"),
+                                      ({"shaping_soc_offset": 0.3}, "env.shaping_soc_offset")])
+def test_bad_feedback_shaping_settings_are_one_line_errors(bad, key):
+    with pytest.raises(HevError, match=key):
+        EnvConfig(shaping="feedback", **bad)
