@@ -141,6 +141,7 @@ _bench("dp", "DP kernel: numba vs numpy reference on UDDS, and the N*S*A scaling
 _bench("ingest", "Ingest rows/s on an 8-hour 10 Hz log against pandas+openpyxl.")
 _bench("train", "Environment steps/s, updates/s and episodes to reach DP within 5% / 3%.")
 _bench("eval", "Per-step decision latency of exported policies.")
+_bench("peers", "Our agents beside Stable-Baselines3 DDPG/TD3/SAC/DQN on the same env and step budget (.[peers]).")
 
 
 @app.command("demo", context_settings=HYDRA_ARGS,

@@ -1,0 +1,249 @@
+"""`hev bench peers`: our agents beside Stable-Baselines3's on the same env and step budget.
+
+Everything runs in this one command, on the training cycle UDDS, under the seed's settings
+(`experiment=paper`: lr 1e-3, discount 0.95, replay 2000, batch 64, state (v, a, SoC), reward
+seed Eq. 10 unshaped, action [0, P_max]):
+
+- ours: `agents.train.train` of ddpg, ddpg_expert and dql with `experiment=paper`;
+- SB3 (the optional extra `.[peers]`, never a runtime dependency): DDPG, TD3, SAC and DQN on our
+  gymnasium `env.HevEnv` (one env, action u in [-1, 1] -> [0, P_max]; DQN over the same 24
+  levels as our DQL), once with the seed's settings and once with each library default.
+
+Each run gets the same number of env steps (episodes x the cycle's steps). After every episode
+the deterministic (greedy) policy drives the cycle from SoC_0 and is scored with our DP reference
+(`DPReference`: SoC-corrected fuel, % of DP): the table's final figures, and the first episode
+(and wall-clock second, training plus evaluations so far) within 5 % / 3 % of DP with the final
+SoC inside the correction's range. Ours evaluate once per round of `train.num_envs` episodes.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from hevems_cli.agents.data import TrainingData, build_training_data
+from hevems_cli.agents.train import train
+from hevems_cli.bench import cpu_name
+from hevems_cli.configs import compose_typed
+from hevems_cli.dp import solve_cached
+from hevems_cli.env import HevEnv, obs_spec
+from hevems_cli.io import write_json_atomic
+
+try:  # the optional extra: without it the bench says how to install it (main)
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.callbacks import BaseCallback
+except ImportError:  # pragma: no cover - depends on the environment
+    sb3 = None
+    BaseCallback = object
+
+SB3_MISSING = 'hev bench peers: needs the optional extra: pip install "hevems[peers]"'
+CYCLE = "udds"
+OURS = ("ddpg", "ddpg_expert", "dql")
+PEERS = ("DDPG", "TD3", "SAC", "DQN")
+DQN_LEVELS = 24  # as our DQL (conf/agent/dql.yaml)
+
+
+@dataclass
+class Problem:
+    """The seed's problem on the training cycle: config, DP reference, observation."""
+
+    cfg: object  # TrainConfig of experiment=paper
+    td: TrainingData
+    spec: object  # ObsSpec
+    dp_cost_g: float  # DP's running cost (seed Eq. 10) on the cycle
+
+    @classmethod
+    def build(cls, episodes: int) -> Problem:
+        cfg = _paper_cfg("ddpg_expert", episodes)
+        td = build_training_data(cfg, need_expert=True)
+        dp = solve_cached(cfg.vehicle, td.cycles[0], cfg.problem, cfg.dp, cfg.dp.cache_dir)
+        return cls(cfg, td, obs_spec(cfg.env, cfg.problem.soc_ref), float(dp.trajectory["cost"].sum()))
+
+    def gym_env(self) -> HevEnv:
+        c = self.cfg
+        return HevEnv(self.td.pt, self.td.data, self.spec, c.problem, c.env.reward_scale_g, c.env.dead_end_penalty_g,
+                      action_low_w=0.0)
+
+    def steps_per_episode(self) -> int:
+        return int(self.td.data.length[0])
+
+
+def _paper_cfg(agent: str, episodes: int, seed: int = 0, extra: tuple[str, ...] = ()):
+    return compose_typed("train", ["experiment=paper", f"agent={agent}", f"cycle={CYCLE}", f"seed={seed}",
+                                   f"train.episodes={episodes}", "train.eval_every=1", "train.plots=false",
+                                   "tracking.enabled=false", *extra])
+
+
+class DiscreteHevEnv(gym.ActionWrapper):
+    """`HevEnv` with n levels evenly on [0, P_max] (level i -> u = 2 i / (n - 1) - 1)."""
+
+    def __init__(self, env: HevEnv, n: int):
+        super().__init__(env)
+        self.n = n
+        self.action_space = gym.spaces.Discrete(n)
+
+    def action(self, a):
+        return np.array([2.0 * int(a) / (self.n - 1) - 1.0], np.float32)
+
+
+def greedy_score(p: Problem, env: gym.Env, act) -> dict:
+    """One greedy episode on the cycle from SoC_0: fuel, final SoC, % of DP, Eq. 10 cost vs DP."""
+    obs, _ = env.reset(options={"cycle": 0})
+    fuel_g = cost_g = 0.0
+    done, dead = False, False
+    info = {"soc": p.cfg.problem.soc_initial}
+    while not done:
+        obs, _, done, _, info = env.step(act(obs))
+        fuel_g += info["fuel_g"]
+        cost_g += info["cost_g"]
+        dead |= info["dead_end"]
+    ref = p.td.refs[0]
+    soc = float(info["soc"])
+    return {"fuel_g": fuel_g, "soc_final": soc, "gap_to_dp_pct": float("nan") if dead else ref.gap_pct(fuel_g, soc),
+            "cost_vs_dp_pct": 100.0 * (cost_g - p.dp_cost_g) / p.dp_cost_g,
+            "soc_in_range": bool(ref.soc_in_range(soc, p.cfg.train.soc_correction_span))}
+
+
+class EpisodeEval(BaseCallback):
+    """After every training episode: the greedy policy's score; the first episode within 5 / 3 %."""
+
+    def __init__(self, p: Problem, eval_env: gym.Env):
+        super().__init__()
+        self.p, self.eval_env = p, eval_env
+        self.episode, self.t0, self.last = 0, time.perf_counter(), None
+        self.reached: dict[int, tuple[int, float]] = {}
+
+    def _on_step(self) -> bool:
+        if not self.locals["dones"][0]:
+            return True
+        self.episode += 1
+        self.last = greedy_score(self.p, self.eval_env, lambda o: self.model.predict(o, deterministic=True)[0])
+        for pct in (5, 3):
+            if pct not in self.reached and self.last["soc_in_range"] and self.last["gap_to_dp_pct"] <= pct:
+                self.reached[pct] = (self.episode, time.perf_counter() - self.t0)
+        return True
+
+
+def sb3_model(method: str, settings: str, env: gym.Env, seed: int):
+    """SB3's `method` with the seed's settings or the library's defaults (`settings`)."""
+    cls = getattr(sb3, method)
+    kw = {"learning_rate": 1e-3, "gamma": 0.95, "buffer_size": 2000, "batch_size": 64} if settings == "seed" else {}
+    if method == "DQN" and settings == "seed":  # the seed's epsilon: from 1 to 0.02 as our DQL (fraction 0.5)
+        kw.update(exploration_initial_eps=1.0, exploration_final_eps=0.02, exploration_fraction=0.5)
+    return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kw)
+
+
+def run_peer(p: Problem, method: str, settings: str, episodes: int, seed: int) -> dict:
+    env = p.gym_env() if method != "DQN" else DiscreteHevEnv(p.gym_env(), DQN_LEVELS)
+    eval_env = p.gym_env() if method != "DQN" else DiscreteHevEnv(p.gym_env(), DQN_LEVELS)
+    env.reset(seed=seed, options={"cycle": 0})
+    model = sb3_model(method, settings, env, seed)
+    cb = EpisodeEval(p, eval_env)
+    steps = episodes * p.steps_per_episode()
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, callback=cb)
+    wall = time.perf_counter() - t0
+    return _row(f"SB3 {method}", settings, cb.last, wall, steps, cb.reached)
+
+
+def run_ours(p: Problem, agent: str, episodes: int, seed: int) -> dict:
+    t0 = time.perf_counter()
+    r = train(_paper_cfg(agent, episodes, seed), data=p.td)
+    wall = time.perf_counter() - t0
+    s = r.summary
+    score = greedy_score(p, p.gym_env(), _our_greedy(r.agent, p))
+    reached = {pct: (s[f"episodes_to_{pct}pct"], s[f"wall_s_to_{pct}pct"]) for pct in (5, 3)
+               if s[f"episodes_to_{pct}pct"] is not None}
+    return _row(f"ours {agent}", "seed", score, wall, s["env_steps"], reached)
+
+
+def _our_greedy(agent, p: Problem):
+    """Our agent's greedy request (W) as the gym env's unit action."""
+    high = float(p.td.pt.pe_max_w)
+
+    def act(obs):
+        request_w, _ = agent.act(obs[None, :].astype(np.float32), np.zeros(1), None, explore=False)
+        return np.array([2.0 * float(np.clip(request_w[0], 0.0, high)) / high - 1.0], np.float32)
+
+    return act
+
+
+def _row(method: str, settings: str, score: dict | None, wall_s: float, env_steps: int, reached: dict) -> dict:
+    score = score or {"gap_to_dp_pct": float("nan"), "soc_final": float("nan"), "cost_vs_dp_pct": float("nan")}
+    return {"method": method, "settings": settings, "gap_to_dp_pct": score["gap_to_dp_pct"],
+            "soc_final": score["soc_final"], "cost_vs_dp_pct": score["cost_vs_dp_pct"], "wall_s": wall_s,
+            "env_steps": int(env_steps), "env_steps_per_s": env_steps / max(wall_s, 1e-9),
+            **{f"episodes_to_{pct}pct": reached.get(pct, (None, None))[0] for pct in (5, 3)},
+            **{f"wall_s_to_{pct}pct": reached.get(pct, (None, None))[1] for pct in (5, 3)}}
+
+
+def _fmt(x, nd: int = 1) -> str:
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "-"
+    return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
+
+
+def print_table(rows: list[dict]) -> None:
+    print("| method | settings | % of DP | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s | "
+          "episodes to 5 % | to 3 % | s to 5 % | s to 3 % |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['method']} | {r['settings']} | {_fmt(r['gap_to_dp_pct'], 2)} | {_fmt(r['soc_final'], 3)} | "
+              f"{_fmt(r['cost_vs_dp_pct'], 2)} | {r['wall_s']:.0f} | {r['env_steps_per_s']:,.0f} | "
+              f"{_fmt(r['episodes_to_5pct'])} | {_fmt(r['episodes_to_3pct'])} | {_fmt(r['wall_s_to_5pct'], 0)} | "
+              f"{_fmt(r['wall_s_to_3pct'], 0)} |")
+
+
+def verdict(rows: list[dict]) -> list[str]:
+    """Where an SB3 run is closer to DP than our best, or reaches 5 % sooner: one line each."""
+    ours = [r for r in rows if r["method"].startswith("ours")]
+    best = min((r["gap_to_dp_pct"] for r in ours), default=float("nan"))
+    fastest = min((r["wall_s_to_5pct"] for r in ours if r["wall_s_to_5pct"] is not None), default=float("inf"))
+    out = []
+    for r in rows:
+        if r["method"].startswith("ours"):
+            continue
+        if r["gap_to_dp_pct"] < best:
+            out.append(f"{r['method']} ({r['settings']}) is closer to DP than our best ({r['gap_to_dp_pct']:.2f} % "
+                       f"vs {best:.2f} %)")
+        if r["wall_s_to_5pct"] is not None and r["wall_s_to_5pct"] < fastest:
+            out.append(f"{r['method']} ({r['settings']}) reaches 5 % sooner ({r['wall_s_to_5pct']:.0f} s)")
+    return out or ["ours beat every SB3 run on % of DP and on the wall time to reach 5 %"]
+
+
+def main(json_path: str | None = None, quick: bool = False) -> dict:
+    if sb3 is None:
+        print(SB3_MISSING)
+        raise SystemExit(2)
+    os.environ["HEV_NO_PROGRESS"] = "1"
+    torch.set_num_threads(1)
+    episodes = 3 if quick else 30
+    settings = ("seed",) if quick else ("seed", "default")
+    command = "hev bench peers" + (" --quick" if quick else "") + (f" --json {json_path}" if json_path else "")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine: {cpu_name()} (load {load:.1f} at start), torch {torch.__version__} (1 thread), "
+          f"stable-baselines3 {sb3.__version__}\ncommand: {command}\n"
+          f"cycle {CYCLE}, {episodes} episodes each (the same env steps), seed 0, experiment=paper settings\n")
+    p = Problem.build(episodes)
+    t0 = time.perf_counter()
+    rows = [run_ours(p, a, episodes, 0) for a in OURS]
+    rows += [run_peer(p, m, s, episodes, 0) for s in settings for m in PEERS]
+    print_table(rows)
+    lines = verdict(rows)
+    print("\n" + "\n".join(lines))
+    result = {"command": command, "cycle": CYCLE, "episodes": episodes, "rows": rows, "verdict": lines,
+              "bench_wall_s": time.perf_counter() - t0}
+    if json_path:
+        write_json_atomic(Path(json_path), result)
+    sys.stdout.flush()
+    return result
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main(*(sys.argv[1:2] or [None]))
