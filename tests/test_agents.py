@@ -235,3 +235,52 @@ def test_every_agent_stores_what_it_acted_and_learns_from_its_own_replay(name):
 def test_an_agent_schema_refuses_another_agents_name():
     with pytest.raises(HevError, match="agent.name"):
         DDPGConfig(name="dql")
+
+
+class _TwoPeakCritic(torch.nn.Module):
+    """Q(s, u) with a local peak at u = 0.5 (height 1) and the global one at u = -1 (height
+    1 - 2.25 + 3 = 1.75), a valley between them: the shape of "engine off" vs the efficient powers."""
+
+    def forward(self, obs, u):
+        return 1.0 - (u - 0.5).pow(2) + 3.0 * torch.exp(-(u + 1.0).pow(2) / 0.02)
+
+
+def test_policy_loss_pulls_to_the_best_grid_action_where_it_beats_the_actor():
+    """Hand calculation: the grid of 16 on [-1, 1] has u = -1 as its best point under the two-peak
+    critic; an actor at the local peak 0.5 is pulled by (0.5 + 1)^2, one at -1 keeps -Q(-1) =
+    -1.75; without the search the loss is -Q for both."""
+    obs = torch.zeros(2, 3)
+    pi = torch.tensor([0.5, -1.0])
+    q = _TwoPeakCritic()(obs, pi)
+    agent = make_agent(DDPGConfig(action_search=16), 3, 22000.0, 1)
+    agent.critic = _TwoPeakCritic()
+    assert agent._policy_loss(obs, pi).item() == pytest.approx((1.5 ** 2 - q[1].item()) / 2, rel=1e-5)
+    plain = make_agent(DDPGConfig(action_search=0), 3, 22000.0, 1)
+    plain.critic = _TwoPeakCritic()
+    assert plain._policy_loss(obs, pi).item() == pytest.approx(-q.mean().item(), rel=1e-5)
+
+
+def test_action_search_moves_a_stuck_actor_to_the_critics_better_peak():
+    """With the critic fixed (no critic steps: lr 0 is not allowed, so its parameters are frozen by
+    replacing it), the policy gradient alone keeps an actor started at the local peak there; with
+    the search it ends at the global peak u = -1."""
+    finals = {}
+    for k in (0, 16):
+        torch.manual_seed(0)
+        agent = make_agent(DDPGConfig(action_search=k, hidden=[16], lr_actor=1e-2), 3, 22000.0, 1)
+        agent.critic = _TwoPeakCritic()
+        with torch.no_grad():  # start the actor at u = 0.5 everywhere
+            last = agent.actor.net[-1]
+            last.weight.zero_()
+            last.bias.fill_(float(np.arctanh(0.5 * np.tanh(2.5))))
+        obs = torch.zeros(64, 3)
+        for _ in range(300):
+            pre = agent.actor.net(obs).squeeze(-1)
+            pi = torch.tanh(pre) / float(np.tanh(2.5))
+            loss = agent._policy_loss(obs, pi)
+            agent.actor_opt.zero_grad()
+            loss.backward()
+            agent.actor_opt.step()
+        finals[k] = float(agent.greedy_unit(np.zeros((1, 3), np.float32))[0])
+    assert finals[0] == pytest.approx(0.5, abs=0.05)
+    assert finals[16] < -0.9

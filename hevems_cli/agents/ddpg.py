@@ -22,6 +22,17 @@ from hevems_cli.agents.base import Transition
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DDPGConfig, NoiseKind
 
+# the actor's pre-activation beyond which its loss pushes back (tanh has no gradient left there);
+# the unit action reaches its bounds at this point, so both bounds (e.g. engine off at u = -1
+# with the seed's action [0, P_max]) remain reachable
+SATURATION = 2.5
+TANH_AT_SATURATION = float(np.tanh(SATURATION))
+
+
+def squash(pre: torch.Tensor) -> torch.Tensor:
+    """The unit action of the actor's pre-activation: tanh rescaled to reach +-1 at |pre| = SATURATION."""
+    return (torch.tanh(pre) / TANH_AT_SATURATION).clamp(-1.0, 1.0)
+
 
 def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
     layers: list[nn.Module] = []
@@ -85,7 +96,7 @@ class Actor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Unit action u in [-1, 1], shape [B]."""
-        return torch.tanh(self.net(obs)).squeeze(-1)
+        return squash(self.net(obs)).squeeze(-1)
 
     def engine_power_w(self, obs: torch.Tensor) -> torch.Tensor:
         """The requested engine power (ActionMap in torch, for export)."""
@@ -204,11 +215,11 @@ class DDPG:
         obs = torch.as_tensor(batch["obs"])
         td = self._critic_step(obs, batch, torch.as_tensor(weights))
         pre = self.actor.net(obs).squeeze(-1)
-        pi = torch.tanh(pre)
-        actor_loss = -self.critic(obs, pi).mean()
-        # saturation guard: beyond |pre| = 2.5 (u = +-0.987) tanh has no gradient left and the actor
-        # would stay stuck at a bound (e.g. never starting the engine); zero inside that range
-        actor_loss = actor_loss + (pre.abs() - 2.5).clamp(min=0.0).pow(2).mean()
+        pi = squash(pre)
+        actor_loss = self._policy_loss(obs, pi)
+        # saturation guard: beyond |pre| = SATURATION the action is at its bound with no gradient
+        # left and the actor would stay stuck there (e.g. never starting the engine); zero inside
+        actor_loss = actor_loss + (pre.abs() - SATURATION).clamp(min=0.0).pow(2).mean()
         extra, bc_loss = self._actor_loss_extra(obs, pi, batch, progress)
         if extra is not None:
             actor_loss = actor_loss + extra
@@ -224,6 +235,35 @@ class DDPG:
                 tp.lerp_(p, c.tau)
         self.replay.update_priorities(rows, td.detach().numpy())
         return {"critic_loss": self._last_critic_loss, "actor_loss": actor_loss.item(), "bc_loss": bc_loss}
+
+    def _policy_loss(self, obs: torch.Tensor, pi: torch.Tensor) -> torch.Tensor:
+        """-Q(s, pi(s)) (the policy gradient), and where the search finds a better action u* (the best
+        of `action_search` unit actions evenly on [-1, 1], by the critic) |pi(s) - u*|^2 instead.
+
+        The policy gradient only climbs Q locally, and in u Q is not concave: "engine off" (u = -1
+        with the seed's [0, P_max]) and the efficient powers are two peaks with the poor low powers
+        between them, so a deterministic actor settles on the slope of one peak (we saw the engine
+        run in 93 % of the driving steps at 5.6 kW, where DP runs it in 38 % at 12.4 kW). The search
+        moves the actor to the better peak; the gradient refines it there (between grid points)."""
+        q_pi = self.critic(obs, pi)
+        better = self._search(obs, q_pi)
+        if better is None:
+            return -q_pi.mean()
+        mask, u_best = better
+        pull = self.cfg.action_search_weight * (pi - u_best).pow(2)
+        return torch.where(mask, pull, -q_pi).mean()
+
+    def _search(self, obs: torch.Tensor, q_pi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """Where a grid action beats pi(s) by the critic: (mask, that action); None when off."""
+        k = self.cfg.action_search
+        if k <= 1:
+            return None
+        with torch.no_grad():
+            grid = torch.linspace(-1.0, 1.0, k)
+            b = obs.shape[0]
+            q = self.critic(obs.repeat_interleave(k, dim=0), grid.repeat(b)).view(b, k)
+            best_q, best = q.max(dim=1)
+            return best_q > q_pi.detach(), grid[best]
 
     def _critic_step(self, obs: torch.Tensor, batch: dict, w: torch.Tensor) -> torch.Tensor:
         """One critic step on the TD target; returns the TD errors (for the priorities)."""

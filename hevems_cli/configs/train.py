@@ -134,9 +134,15 @@ class DDPGConfig(AgentConfig):
     noise_std: float = 0.2
     noise_std_final: float = 0.05
     ou_theta: float = 0.15
+    # actor improvement by search (agents.ddpg, `_action_search_loss`): the actor is also pulled to
+    # the best of this many unit actions on [-1, 1] where the critic rates it higher (0: off)
+    action_search: int = 16
+    action_search_weight: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _require(self.action_search >= 0, f"agent.action_search must be >= 0, got {self.action_search}")
+        _require(self.action_search_weight >= 0, f"agent.action_search_weight must be >= 0, got {self.action_search_weight}")
         _require(self.lr_actor > 0, f"agent.lr_actor must be > 0, got {self.lr_actor}")
         _require(self.noise_std >= 0 and self.noise_std_final >= 0, "agent.noise_std and noise_std_final must be >= 0")
         _check_fraction("agent", ou_theta=self.ou_theta)
