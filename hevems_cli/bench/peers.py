@@ -178,7 +178,8 @@ def _our_greedy(agent, p: Problem):
 def _row(method: str, settings: str, score: dict | None, wall_s: float, env_steps: int, reached: dict) -> dict:
     score = score or {"gap_to_dp_pct": float("nan"), "soc_final": float("nan"), "cost_vs_dp_pct": float("nan")}
     return {"method": method, "settings": settings, "gap_to_dp_pct": score["gap_to_dp_pct"],
-            "soc_final": score["soc_final"], "cost_vs_dp_pct": score["cost_vs_dp_pct"], "wall_s": wall_s,
+            "soc_final": score["soc_final"], "soc_in_range": bool(score.get("soc_in_range", False)),
+            "cost_vs_dp_pct": score["cost_vs_dp_pct"], "wall_s": wall_s,
             "env_steps": int(env_steps), "env_steps_per_s": env_steps / max(wall_s, 1e-9),
             **{f"episodes_to_{pct}pct": reached.get(pct, (None, None))[0] for pct in (5, 3)},
             **{f"wall_s_to_{pct}pct": reached.get(pct, (None, None))[1] for pct in (5, 3)}}
@@ -194,22 +195,29 @@ def print_table(rows: list[dict]) -> None:
     print("| method | settings | % of DP | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s | "
           "episodes to 5 % | to 3 % | s to 5 % | s to 3 % |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['method']} | {r['settings']} | {_fmt(r['gap_to_dp_pct'], 2)} | {_fmt(r['soc_final'], 3)} | "
+        # outside the SoC correction's range the % of DP is an extrapolation (docs/train.md, "Gap to DP")
+        mark = "" if r["soc_in_range"] else " (SoC outside the correction range)"
+        print(f"| {r['method']} | {r['settings']} | {_fmt(r['gap_to_dp_pct'], 2)}{mark} | {_fmt(r['soc_final'], 3)} | "
               f"{_fmt(r['cost_vs_dp_pct'], 2)} | {r['wall_s']:.0f} | {r['env_steps_per_s']:,.0f} | "
               f"{_fmt(r['episodes_to_5pct'])} | {_fmt(r['episodes_to_3pct'])} | {_fmt(r['wall_s_to_5pct'], 0)} | "
               f"{_fmt(r['wall_s_to_3pct'], 0)} |")
 
 
 def verdict(rows: list[dict]) -> list[str]:
-    """Where an SB3 run is closer to DP than our best, or reaches 5 % sooner: one line each."""
+    """Where an SB3 run is closer to DP than our best, or reaches 5 % sooner: one line each (a
+    final SoC outside the correction's range is an extrapolated gap: said, not compared)."""
     ours = [r for r in rows if r["method"].startswith("ours")]
-    best = min((r["gap_to_dp_pct"] for r in ours), default=float("nan"))
+    best = min((r["gap_to_dp_pct"] for r in ours if r["soc_in_range"]), default=float("inf"))
     fastest = min((r["wall_s_to_5pct"] for r in ours if r["wall_s_to_5pct"] is not None), default=float("inf"))
     out = []
     for r in rows:
         if r["method"].startswith("ours"):
             continue
-        if r["gap_to_dp_pct"] < best:
+        if not r["soc_in_range"]:
+            out.append(f"{r['method']} ({r['settings']}) ends at SoC {r['soc_final']:.3f}, outside the correction "
+                       f"range: its {r['gap_to_dp_pct']:.2f} % is an extrapolation (Eq. 10 cost "
+                       f"{r['cost_vs_dp_pct']:+.0f} % vs DP)")
+        elif r["gap_to_dp_pct"] < best:
             out.append(f"{r['method']} ({r['settings']}) is closer to DP than our best ({r['gap_to_dp_pct']:.2f} % "
                        f"vs {best:.2f} %)")
         if r["wall_s_to_5pct"] is not None and r["wall_s_to_5pct"] < fastest:
