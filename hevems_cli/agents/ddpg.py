@@ -29,9 +29,10 @@ SATURATION = 2.5
 TANH_AT_SATURATION = float(np.tanh(SATURATION))
 
 
-def squash(pre: torch.Tensor) -> torch.Tensor:
-    """The unit action of the actor's pre-activation: tanh rescaled to reach +-1 at |pre| = SATURATION."""
-    return (torch.tanh(pre) / TANH_AT_SATURATION).clamp(-1.0, 1.0)
+def squash(pre: torch.Tensor, tanh_at_saturation: float = TANH_AT_SATURATION) -> torch.Tensor:
+    """The unit action of the actor's pre-activation: tanh rescaled to reach +-1 at |pre| = SATURATION
+    (the constant is an argument: TorchScript, used by `hev export`, cannot read module globals)."""
+    return (torch.tanh(pre) / tanh_at_saturation).clamp(-1.0, 1.0)
 
 
 def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
@@ -88,6 +89,7 @@ class Actor(nn.Module):
                  p_on_min_w: float = 0.0):
         super().__init__()
         self.net = mlp(obs_dim, hidden, 1)
+        self.tanh_at_saturation = TANH_AT_SATURATION
         amap = ActionMap(action_low_w, action_high_w, p_on_min_w)
         self.register_buffer("action_low_w", torch.tensor(amap.low_w))
         self.register_buffer("action_high_w", torch.tensor(amap.high_w))
@@ -96,7 +98,7 @@ class Actor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Unit action u in [-1, 1], shape [B]."""
-        return squash(self.net(obs)).squeeze(-1)
+        return squash(self.net(obs), self.tanh_at_saturation).squeeze(-1)
 
     def engine_power_w(self, obs: torch.Tensor) -> torch.Tensor:
         """The requested engine power (ActionMap in torch, for export)."""
