@@ -136,8 +136,9 @@ class DDPGConfig(AgentConfig):
     noise_std_final: float = 0.05
     ou_theta: float = 0.15
     # actor improvement by search (agents.ddpg, `_action_search_loss`): the actor is also pulled to
-    # the best of this many unit actions on [-1, 1] where the critic rates it higher (0: off)
-    action_search: int = 16
+    # the best of this many unit actions on [-1, 1] where the critic rates it higher (0: off, the
+    # default: with the default signal it measured no gain; experiment=paper turns it on, 16)
+    action_search: int = 0
     action_search_weight: float = 1.0
 
     def __post_init__(self) -> None:
