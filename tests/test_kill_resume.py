@@ -22,7 +22,7 @@ import pandas as pd
 import pytest
 import torch
 
-from hevems_cli.cycles import Cycle
+from hevems_cli.bench import short_cycle_csv
 from hevems_cli.tracking import client, running_runs
 from pipelines import runs as runs_stage
 
@@ -31,15 +31,8 @@ KILL_POINTS = int(os.environ.get("HEV_KILL_POINTS", "1"))
 SEED = 12
 
 
-def _short_cycle(where: Path) -> Path:
-    path = where / "short.csv"
-    c = Cycle.standard("japan_10_15")
-    pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
-    return path
-
-
 def _train_args(workdir: Path) -> list[str]:
-    return ["train", "experiment=smoke", "cycle=file", f"cycle.path={_short_cycle(workdir)}", "cycle.name=short",
+    return ["train", "experiment=smoke", "cycle=file", f"cycle.path={short_cycle_csv(workdir)}", "cycle.name=short",
             "agent=ddpg", "train.episodes=8", "train.checkpoint_every=1", "train.plots=false", "seed=3"]
 
 

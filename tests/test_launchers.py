@@ -14,10 +14,9 @@ import sys
 import time
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
-from hevems_cli.cycles import Cycle
+from hevems_cli.bench import short_cycle_csv
 from hevems_cli.tracking import client
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None,
@@ -48,7 +47,7 @@ def _runs(workdir: Path, stage: str):
 def test_submitit_local_sweep_parent_children_and_a_failed_job(workdir):
     """Two good jobs and one bad one (a cycle file that does not exist): exit 1, the bad job named,
     parent FAILED, the good children FINISHED with their own params."""
-    a = _short_cycle(workdir)
+    a = short_cycle_csv(workdir)
     b = a.with_name("copy.csv")
     b.write_text(a.read_text())
     proc = _hev(["simulate", "-m", "hydra/launcher=submitit_local", "cycle=file",
@@ -69,16 +68,9 @@ def test_submitit_local_sweep_parent_children_and_a_failed_job(workdir):
     assert {s["mlflow_run_id"] for s in summaries} == {by_path[n].info.run_id for n in (str(a), str(b))}
 
 
-def _short_cycle(where: Path) -> Path:
-    path = where / "short.csv"
-    c = Cycle.standard("japan_10_15")
-    pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
-    return path
-
-
 @pytest.mark.slow
 def test_sigterm_to_the_launcher_reaches_the_jobs_which_checkpoint_and_end_killed(workdir):
-    cyc = _short_cycle(workdir)
+    cyc = short_cycle_csv(workdir)
     proc = _hev(["train", "-m", "hydra/launcher=submitit_local", "experiment=smoke", "cycle=file",
                  f"cycle.path={cyc}", "train.plots=false", "train.episodes=100000", "train.checkpoint_every=1", "seed=0,1",
                  f"hydra.sweep.dir={workdir}/sweep"], workdir)

@@ -11,25 +11,16 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
 from hevems_cli import server
+from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
-from hevems_cli.cycles import Cycle
 from hevems_cli.tracking import client
 
 HEV = [sys.executable, "-m", "hevems_cli.cli"]
 runner = CliRunner()
-
-
-def short_cycle_csv(where: Path) -> Path:
-    """The 209 s first hill of Japan 10-15 (as tests/test_train.py): fast DP, fast episodes."""
-    path = where / "short.csv"
-    c = Cycle.standard("japan_10_15")
-    pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
-    return path
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,7 @@ from hevems_cli.agents.base import TrainingDivergedError
 from hevems_cli.agents.checkpoint import config_dict, flat, learning_differences
 from hevems_cli.agents.ddpg import DDPG
 from hevems_cli.agents.replay import ReplayBuffer
+from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
 from hevems_cli.configs import compose_typed
 from hevems_cli.configs.train import resume_free_keys
@@ -36,11 +37,7 @@ runner = CliRunner()
 
 def short_cycle(where: Path) -> list[str]:
     """A 209 s cycle (the first hill of Japan 10-15, ending at a standstill): fast DP, fast episodes."""
-    path = where / "short.csv"
-    if not path.exists():
-        c = Cycle.standard("japan_10_15")
-        pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
-    return ["cycle=file", f"cycle.path={path}", "cycle.name=short"]
+    return ["cycle=file", f"cycle.path={short_cycle_csv(where)}", "cycle.name=short"]
 
 
 @pytest.fixture

@@ -3,6 +3,11 @@ against a baseline measured in the same run."""
 
 import os
 import platform
+from pathlib import Path
+
+import pandas as pd
+
+from hevems_cli.cycles import Cycle
 
 
 def cpu_name() -> str:
@@ -14,3 +19,13 @@ def cpu_name() -> str:
     except (OSError, StopIteration):
         pass
     return f"{cpu}, {os.cpu_count()} CPUs"
+
+
+def short_cycle_csv(where: Path) -> Path:
+    """`where/short.csv`: the 209 s first hill of Japan 10-15, ending at a standstill (fast DP, fast
+    episodes): the small cycle of the tiny sweeps here and of the tests (`cycle=file cycle.path=...`)."""
+    path = Path(where) / "short.csv"
+    if not path.exists():
+        c = Cycle.standard("japan_10_15")
+        pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
+    return path

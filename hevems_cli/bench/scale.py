@@ -22,22 +22,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from hevems_cli import server
-from hevems_cli.bench import cpu_name
-from hevems_cli.cycles import Cycle
+from hevems_cli.bench import cpu_name, short_cycle_csv
 from hevems_cli.io import write_json_atomic
 from hevems_cli.tracking import StageRun, client, running_runs
 
 JOBS = 16
-
-
-def _cycle_csv(where: Path) -> Path:
-    path = where / "short.csv"
-    c = Cycle.standard("japan_10_15")
-    pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
-    return path
 
 
 def _sweep(where: Path, launcher: str, uri: str, jobs: int) -> dict:
@@ -47,7 +38,7 @@ def _sweep(where: Path, launcher: str, uri: str, jobs: int) -> dict:
     deltas = ",".join(str(100 + 10 * i) for i in range(jobs))
     env = dict(os.environ, MLFLOW_TRACKING_URI=uri, HEV_NO_PROGRESS="1")
     cmd = [sys.executable, "-m", "hevems_cli.cli", "simulate", "-m", f"hydra/launcher={launcher}", *extra,
-           "cycle=file", f"cycle.path={_cycle_csv(where)}", "plots=false", f"problem.delta={deltas}",
+           "cycle=file", f"cycle.path={short_cycle_csv(where)}", "plots=false", f"problem.delta={deltas}",
            f"tracking.experiment_prefix={tag}", f"hydra.sweep.dir={where / tag}"]
     t0 = time.perf_counter()
     r = subprocess.run(cmd, cwd=where, env=env, capture_output=True, text=True)
