@@ -12,6 +12,7 @@ recursion, not a second model.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit
@@ -116,7 +117,7 @@ def backward_numpy(pt, grid, tables, j_terminal: np.ndarray, reach_n: tuple[floa
     reach = np.zeros((n + 1, 2))
     J[n], knots[n], reach[n] = j_terminal, knots_n, reach_n
     for k in tqdm(range(n - 1, -1, -1), total=n, desc="DP backward (numpy)", unit="step",
-                  disable=not progress, leave=False):
+                  disable=not progress or bool(os.environ.get("HEV_NO_PROGRESS")), leave=False):
         idx = tables.act_idx[tables.act_ptr[k]:tables.act_ptr[k + 1]]
         J[k] = _costs(pt, tables, k, idx, soc, J[k + 1], knots[k + 1], s0, ds, soc_ref, delta)
         lo, hi = _reach(pt, tables, k, idx, reach[k + 1, 0], reach[k + 1, 1], g_lo, g_hi)

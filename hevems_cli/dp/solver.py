@@ -8,6 +8,7 @@ on the same tables (the exact SoC correction used by evaluation).
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field, replace
 
@@ -27,6 +28,11 @@ from hevems_cli.model.powertrain import Powertrain
 KERNELS = tuple(k.value for k in DPKernel)
 DEFAULT_FUEL_DENSITY_KGPL = 0.74
 PROGRESS_UPDATES = 40  # the backward pass reports this many times (one numba call per chunk)
+
+
+def show_progress(configured: bool) -> bool:
+    """A bar when the config asks for one and HEV_NO_PROGRESS is unset (as every other bar)."""
+    return bool(configured) and not os.environ.get("HEV_NO_PROGRESS")
 
 
 @dataclass
@@ -93,7 +99,7 @@ class Solver:
         if kernel not in KERNELS:  # a library caller's string (a Hydra config is typed already)
             raise HevError(f"dp.kernel: '{kernel}' is not one of {', '.join(KERNELS)}")
         self.pt, self.steps, self.problem, self.dp_cfg, self.kernel = pt, steps, problem, dp_cfg, kernel
-        self.progress = bool(dp_cfg.progress) if progress is None else progress
+        self.progress = show_progress(dp_cfg.progress if progress is None else progress)
         self.grid: Grid = make_grid(pt, dp_cfg)
         check_problem(pt, self.grid, problem)
         self.grid, self.tables = build_tables(pt, steps, self.grid)
@@ -220,7 +226,7 @@ def fuel_vs_final_soc(pt: Powertrain, steps: CycleSteps, problem, dp_cfg, soc_fi
     if not band > 0.0:
         raise HevError(f"dp.tradeoff_tol: must be > 0, got {band}")
     targets = [float(x) for x in soc_finals]
-    show = bool(dp_cfg.progress) if progress is None else progress
+    show = show_progress(dp_cfg.progress if progress is None else progress)
     rows = []
     for target in tqdm(targets, desc="DP fuel vs final SoC", unit="target", disable=not show, leave=False):
         terminal = replace(make_terminal(dp_cfg, problem), mode="hard", soc_target=target, tol=band)
