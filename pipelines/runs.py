@@ -1,7 +1,9 @@
-"""`hev runs [--repair]`: MLflow runs left RUNNING, and whether the process that opened them lives.
+"""`hev runs [--repair]`: MLflow runs left RUNNING, and whether the process that opened them lives;
+background-tracked stages whose journal is not in MLflow yet.
 
 A job killed by SIGKILL, the OOM killer or a power cut cannot close its run; its `hev.host` and
-`hev.pid` tags (set by `tracking.stage_run`) say which process it was. `--repair` marks the runs
+`hev.pid` tags (set by `tracking.stage_run`) say which process it was. `--repair` records the
+pending journals whose recorder is not running (`tracking.mode=background`), then marks the runs
 whose process is gone KILLED; runs of another host (or without the tags) are listed, never touched.
 """
 
@@ -11,7 +13,15 @@ import sys
 import time
 
 from hevems_cli.errors import HevError
-from hevems_cli.tracking import check_store, client, process_state, running_runs, tracking_uri
+from hevems_cli.tracking import (
+    check_store,
+    client,
+    pending_journals,
+    process_state,
+    record_pending,
+    running_runs,
+    tracking_uri,
+)
 
 
 def _row(run, state: str) -> str:
@@ -21,12 +31,28 @@ def _row(run, state: str) -> str:
             f"{tags.get('hev.host', '?')}:{tags.get('hev.pid', '?'):<8}  {state}")
 
 
+def _pending(store: str, repair: bool) -> None:
+    """The journals not in MLflow yet; with `repair`, record those whose recorder is not running."""
+    if repair:
+        for journal, result in record_pending(store):
+            print(f"recorded {journal}: {result or 'held by another recorder'}")
+    pending = pending_journals(store)
+    if not pending:
+        return
+    print(f"{len(pending)} journal(s) not in MLflow yet (tracking.mode=background):")
+    for p in pending:
+        print(f"  {p['stage']:<8}  recorder {p['recorder']:<5}  {p['journal']}")
+    if not repair and any(p["recorder"] != "alive" for p in pending):
+        print("`hev runs --repair` records those whose recorder is not running")
+
+
 def main(repair: bool = False, uri: str | None = None) -> int:
-    """Print the RUNNING runs; with `repair`, mark the orphaned ones KILLED. Exit code 0, or 2 on a
-    store that cannot be read."""
+    """Print the pending journals and the RUNNING runs; with `repair`, record the journals and mark
+    the orphaned runs KILLED. Exit code 0, or 2 on a store that cannot be read."""
     store = tracking_uri(uri)
     try:
         check_store(store)
+        _pending(store, repair)
         mc = client(store)
         found = [(r, process_state(r.data.tags)) for r in running_runs(mc)]
     except HevError as exc:

@@ -26,6 +26,11 @@ class BatteryModel(StrEnum):
     table = "table"  # V_oc(SoC), R(SoC) from the maps
 
 
+class TrackingMode(StrEnum):
+    sync = "sync"  # the run is in MLflow when the stage returns (MLflow's ~2 s on the critical path)
+    background = "background"  # a journal in the run folder, logged by a detached recorder process
+
+
 class CycleKind(StrEnum):
     standard = "standard"
     catalog = "catalog"
@@ -156,3 +161,6 @@ class TrackingConfig:
     experiment_prefix: str = "hev"
     run_name: str | None = None
     tags: dict[str, str] = field(default_factory=dict)
+    # where MLflow's import and store start-up run (docs/ARCHITECTURE.md, "Tracking"); a sweep's jobs
+    # are always sync (parent/child runs)
+    mode: TrackingMode = TrackingMode.sync

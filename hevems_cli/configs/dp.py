@@ -9,6 +9,7 @@ from hevems_cli.configs.common import (
     CycleConfig,
     ProblemConfig,
     TrackingConfig,
+    TrackingMode,
     VehicleConfig,
     check_problem_window,
 )
@@ -64,7 +65,9 @@ class DPConfig:
     cycle: CycleConfig = field(default_factory=CycleConfig)
     problem: ProblemConfig = field(default_factory=ProblemConfig)
     dp: DPGridConfig = field(default_factory=DPGridConfig)
-    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    # background: start-up dominates a DP run (a 0.07 s kernel), and a DP run's consumers read its
+    # folder (docs/ARCHITECTURE.md, "Tracking")
+    tracking: TrackingConfig = field(default_factory=lambda: TrackingConfig(mode=TrackingMode.background))
 
 
     def __post_init__(self) -> None:
