@@ -201,7 +201,16 @@ def process_state(tags: dict) -> str:
     started = tags.get("hev.pid_start")
     if started and _proc_start_ticks(int(pid)) not in (None, started):
         return "gone"  # the pid now belongs to another process
+    if _zombie(int(pid)):
+        return "gone"  # dead, not yet reaped (a detached recorder's parent may never reap it)
     return "alive"
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return False
 
 
 def running_runs(mc) -> list:
@@ -564,7 +573,8 @@ class JournalRun(StageRun):
         except OSError as exc:  # the journal is kept: `hev runs --repair` records it
             log.warning("could not start the tracking recorder (%s); `hev runs --repair` records %s", exc, path)
             return path
-        write_json_atomic(pointer, {"journal": str(path.resolve()), "stage": stage, "recorder_pid": pid})
+        write_json_atomic(pointer, {"journal": str(path.resolve()), "stage": stage, "recorder_pid": pid,
+                                    "recorder_pid_start": _proc_start_ticks(pid) or ""})
         return path
 
 
@@ -702,7 +712,8 @@ def pending_journals(store: str) -> list[dict]:
         except (OSError, ValueError):
             continue  # being written (atomic rename) or damaged: the next listing sees it
         pid = info.get("recorder_pid")
-        state = "none" if pid is None else process_state({"hev.pid": str(pid), "hev.host": socket.gethostname()})
+        state = "none" if pid is None else process_state({"hev.pid": str(pid), "hev.host": socket.gethostname(),
+                                                          "hev.pid_start": info.get("recorder_pid_start")})
         found.append({"pointer": pointer, "journal": Path(info["journal"]), "stage": info.get("stage") or "?",
                       "recorder": state})
     return found
@@ -724,3 +735,18 @@ def record_pending(store: str, skip_alive: bool = True) -> list[tuple[Path, str 
         except HevError as exc:
             done.append((p["journal"], f"error: {exc}"))
     return done
+
+
+def wait_recorded(out_dir: Path, timeout_s: float = 60.0, poll_s: float = 0.1) -> str | None:
+    """The MLflow run id of a background-tracked run folder once its recorder has logged it, None
+    when there is no journal (tracked in sync mode, or not tracked); `HevError` after `timeout_s`."""
+    journal = Path(out_dir) / JOURNAL
+    deadline = time.monotonic() + timeout_s
+    while journal.is_file():
+        recorded = read_journal(journal).get("recorded")
+        if recorded:
+            return recorded["run_id"]
+        if time.monotonic() > deadline:
+            raise HevError(f"{journal}: not recorded after {timeout_s:.0f} s (`hev runs` says why)")
+        time.sleep(poll_s)
+    return None

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from hevems_cli import server
 from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
-from hevems_cli.tracking import client
+from hevems_cli.tracking import client, wait_recorded
 
 HEV = [sys.executable, "-m", "hevems_cli.cli"]
 runner = CliRunner()
@@ -74,6 +74,8 @@ def test_dp_and_a_two_job_train_sweep_against_the_server(tracking_server, tmp_pa
     assert not (tmp_path / "mlflow.db").exists()  # nothing went to a local store
     mc = client(url)
 
+    # `hev dp` tracks in the background (tracking.mode): its recorder logs the run over HTTP
+    wait_recorded(tmp_path / "dp", timeout_s=120)
     dp_summary = json.loads((tmp_path / "dp/summary.json").read_text())
     run = mc.get_run(dp_summary["mlflow_run_id"])
     assert run.info.status == "FINISHED"

@@ -1,0 +1,144 @@
+"""Start-up of a short stage: background tracking (tracking.mode) records the same run as sync
+tracking, after the stage has returned, and loses nothing when its recorder dies; the DP
+progress bar honours HEV_NO_PROGRESS."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from hevems_cli import tracking
+from hevems_cli.bench import short_cycle_csv
+from hevems_cli.cli import app
+
+HEV = [sys.executable, "-m", "hevems_cli.cli"]
+COARSE = ["dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.plots=false", "dp.cache=false"]
+# what differs between two runs of the same config by construction: processes, folders, names
+VOLATILE_TAGS = {"hev.pid", "hev.pid_start", "hev.output_dir", "hev.tracking_mode", "mlflow.runName"}
+
+
+def _cycle(where: Path) -> list[str]:
+    return ["cycle=file", f"cycle.path={short_cycle_csv(where)}", "cycle.name=short"]
+
+
+def _hev(workdir: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), **(env or {})}
+    return subprocess.run([*HEV, *args], cwd=workdir, env=env, capture_output=True, text=True, timeout=300)
+
+
+def _dp(workdir: Path, out: str, *extra: str) -> Path:
+    res = _hev(workdir, "dp", *_cycle(workdir), *COARSE, f"hydra.run.dir={workdir / out}", *extra)
+    assert res.returncode == 0, res.stderr
+    return workdir / out
+
+
+def _runs_of(mc, out_dir: Path) -> list:
+    """The live (not deleted) runs whose output folder is `out_dir`."""
+    exp = mc.get_experiment_by_name("hev-dp")
+    runs = mc.search_runs([exp.experiment_id], filter_string=f"tags.`hev.output_dir` = '{out_dir.resolve()}'")
+    return list(runs)
+
+
+def _artifacts(mc, run_id: str, path: str | None = None) -> set[str]:
+    found = set()
+    for a in mc.list_artifacts(run_id, path):
+        found |= _artifacts(mc, run_id, a.path) if a.is_dir else {a.path}
+    return found
+
+
+def test_a_background_run_is_the_run_sync_tracking_records(workdir):
+    sync_dir = _dp(workdir, "sync", "tracking.mode=sync")
+    bg_dir = _dp(workdir, "bg")  # the dp default: background
+    bg_id = tracking.wait_recorded(bg_dir)
+    mc = tracking.client()
+    sync_run, bg_run = mc.get_run(json.loads((sync_dir / "summary.json").read_text())["mlflow_run_id"]), mc.get_run(bg_id)
+    assert json.loads((bg_dir / "summary.json").read_text())["mlflow_run_id"] == bg_id  # filled in by the recorder
+    assert (sync_run.info.status, bg_run.info.status) == ("FINISHED", "FINISHED")
+    assert bg_run.info.start_time <= bg_run.info.end_time
+    sp, bp = dict(sync_run.data.params), dict(bg_run.data.params)
+    assert (sp.pop("tracking.mode"), bp.pop("tracking.mode")) == ("sync", "background")
+    assert sp == bp
+    sm, bm = sync_run.data.metrics, bg_run.data.metrics
+    assert sm.keys() == bm.keys()
+    assert {k: v for k, v in sm.items() if not k.endswith("_s")} == {  # *_s: timings
+        k: v for k, v in bm.items() if not k.endswith("_s")}
+    st, bt = sync_run.data.tags, bg_run.data.tags
+    assert {k: v for k, v in st.items() if k not in VOLATILE_TAGS} == {
+        k: v for k, v in bt.items() if k not in VOLATILE_TAGS}
+    assert bt["hev.output_dir"] == str(bg_dir.resolve()) and bt["hev.tracking_mode"] == "background"
+    assert _artifacts(mc, sync_run.info.run_id) == _artifacts(mc, bg_id)
+    stored = mc.download_artifacts(bg_id, "summary.json", str(workdir))
+    assert json.loads(Path(stored).read_text()) == json.loads((bg_dir / "summary.json").read_text())
+    assert not list(tracking.pending_dir(tracking.tracking_uri()).glob("*.json"))  # nothing pending
+
+
+def test_a_recorder_killed_at_once_loses_nothing(workdir):
+    out = _dp(workdir, "bg")
+    pointer = tracking.pending_dir(tracking.tracking_uri()) / f"{json.loads((out / tracking.JOURNAL).read_text())['id']}.json"
+    if pointer.exists():  # the recorder had not finished yet: kill it
+        try:
+            os.kill(json.loads(pointer.read_text())["recorder_pid"], signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    res = _hev(workdir, "runs", "--repair")
+    assert res.returncode == 0, res.stderr
+    mc = tracking.client()
+    runs = _runs_of(mc, out)
+    assert len(runs) == 1 and runs[0].info.status == "FINISHED"  # recorded once: by the recorder or the repair
+    assert tracking.read_journal(out / tracking.JOURNAL)["recorded"]["run_id"] == runs[0].info.run_id
+    assert not pointer.exists()
+
+
+def test_a_journal_left_halfway_is_recorded_once_by_repair(workdir, monkeypatch):
+    def no_recorder(journal):
+        raise OSError("no recorder in this test")
+
+    monkeypatch.setattr(tracking, "spawn_recorder", no_recorder)
+    res = CliRunner().invoke(app, ["dp", *_cycle(workdir), *COARSE, f"hydra.run.dir={workdir / 'bg'}"])
+    assert res.exit_code == 0, res.output
+    out, journal = workdir / "bg", workdir / "bg" / tracking.JOURNAL
+    listed = _hev(workdir, "runs")
+    assert "1 journal(s) not in MLflow yet" in listed.stdout and "recorder none" in listed.stdout
+    # a recorder that died after opening the run: the run exists, RUNNING, half logged
+    monkeypatch.setattr(tracking, "_log_metric_rows", lambda sr, rows: (_ for _ in ()).throw(RuntimeError("killed")))
+    with pytest.raises(tracking.HevError):
+        tracking.record_journal(journal)
+    partial = tracking.read_journal(journal)["partial_run_id"]
+    mc = tracking.client()
+    assert mc.get_run(partial).info.status == "RUNNING"
+    res = _hev(workdir, "runs", "--repair")
+    assert res.returncode == 0, res.stderr
+    runs = _runs_of(mc, out)
+    assert len(runs) == 1 and runs[0].info.status == "FINISHED" and runs[0].info.run_id != partial
+    assert mc.get_run(partial).info.lifecycle_stage == "deleted"
+    summary = json.loads((out / "summary.json").read_text())
+    assert runs[0].data.metrics["fuel_g"] == pytest.approx(summary["fuel_g"])
+    assert summary["mlflow_run_id"] == runs[0].info.run_id
+    assert "not in MLflow yet" not in _hev(workdir, "runs").stdout
+
+
+def test_a_failed_background_stage_is_recorded_failed(workdir):
+    res = _hev(workdir, "dp", "cycle=file", f"cycle.path={workdir / 'missing.csv'}", *COARSE,
+               f"hydra.run.dir={workdir / 'bad'}")
+    assert res.returncode == 2 and "missing.csv" in res.stderr
+    run_id = tracking.wait_recorded(workdir / "bad")
+    run = tracking.client().get_run(run_id)
+    assert run.info.status == "FAILED" and run.data.params["cycle.path"] == str(workdir / "missing.csv")
+
+
+@pytest.mark.parametrize("no_progress", [True, False])
+def test_the_dp_progress_bar_honours_hev_no_progress(workdir, no_progress):
+    env = {"HEV_NO_PROGRESS": "1"} if no_progress else {}
+    base = {k: v for k, v in os.environ.items() if k != "HEV_NO_PROGRESS"}
+    res = subprocess.run([*HEV, "dp", *_cycle(workdir), *COARSE, "tracking.enabled=false",
+                          f"hydra.run.dir={workdir / 'run'}"], cwd=workdir, capture_output=True, text=True,
+                         env={**base, "PYTHONPATH": os.pathsep.join(sys.path), **env}, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert ("DP backward" in res.stderr) is not no_progress
