@@ -12,6 +12,9 @@
 3. (not with --quick) start-up: the whole `hev dp cycle=udds` command in a fresh process, imports,
    Hydra, MLflow (a fresh temporary store) and plots included, DP cache off and on (a hit), and on
    with tracking off; beside `python -c pass` and `python -c "import hevems_cli.cli"` of the same run.
+   Then `hev dp cycle=udds` exactly as typed in a new empty folder, 5 repeats each: tracking on (the
+   default, tracking.mode=background), off, and on in sync mode: median and range, the DP kernel
+   time of this run beside them, and the 1.5 s target.
 
 Targets (issue 4), after JIT warm-up on the 2-core machine: kernel <= 0.15 s and >= 8x numpy;
 the whole command under 10 s; issue 12: `hev dp cycle=udds` <= 1.5 s end to end.
@@ -32,6 +35,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from hevems_cli import tracking
 from hevems_cli.bench import cpu_name
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
@@ -118,6 +122,64 @@ def _print_startup(st: dict) -> None:
           f"({st['hev_dp_udds_cached_s']:.2f} s cached, {st['hev_dp_udds_uncached_s']:.2f} s uncached)")
 
 
+STARTUP_REPEATS = 5
+STARTUP_TARGET_S = 1.5  # issue 12
+STARTUP_MODES = {"tracked": [], "untracked": ["tracking.enabled=false"], "tracked_sync": ["tracking.mode=sync"]}
+
+
+def _startup_repeats(repeats: int = STARTUP_REPEATS) -> dict:
+    """`hev dp cycle=udds` exactly as typed, each run in a new empty folder (its own ./mlflow.db and
+    DP cache: the kernel runs), numba's cache warm: median and range of the process's wall seconds,
+    tracked (the default, tracking.mode=background), untracked, and tracked in sync mode. After a
+    background run the bench waits, uncounted, until its recorder has logged the run (so that it does
+    not load the next repeat) and reports that delay too."""
+    hev = str(Path(sys.executable).with_name("hev"))
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    env["HEV_NO_PROGRESS"] = "1"
+    out: dict = {"repeats": repeats, "target_s": STARTUP_TARGET_S}
+    with tempfile.TemporaryDirectory() as tmp:
+        warm = Path(tmp, "warm")
+        warm.mkdir()
+        _wall([hev, "dp", "cycle=udds", "tracking.enabled=false"], str(warm), env)  # numba's cache filled
+        for mode, extra in STARTUP_MODES.items():
+            walls, recorded = [], []
+            for i in range(repeats):
+                folder = Path(tmp, f"{mode}{i}")
+                folder.mkdir()
+                walls.append(_wall([hev, "dp", "cycle=udds", *extra], str(folder), env))
+                t0 = time.perf_counter()
+                if _wait_recorded(folder):
+                    recorded.append(time.perf_counter() - t0)
+            out[mode] = {"median_s": statistics.median(walls), "min_s": min(walls), "max_s": max(walls),
+                         "runs_s": walls, "recorded_after_s": statistics.median(recorded) if recorded else None}
+    return out
+
+
+def _wait_recorded(folder: Path) -> bool:
+    """Wait for the recorder of the one run under `folder`; False when it was not tracked in the
+    background."""
+    journals = list(folder.glob("outputs/dp/*/" + tracking.JOURNAL))
+    for journal in journals:
+        tracking.wait_recorded(journal.parent, timeout_s=120, poll_s=0.02)
+    return bool(journals)
+
+
+def _print_startup_repeats(st: dict, kernel_s: float) -> None:
+    print(f"\nstart-up: `hev dp cycle=udds` in a new empty folder, whole process, {st['repeats']} repeats "
+          "(numba cache warm)")
+    print(f"  {'tracking':<34} {'median_s':>9} {'min_s':>7} {'max_s':>7} {'recorded +s':>12}")
+    labels = {"tracked": "on (default: mode=background)", "untracked": "off (tracking.enabled=false)",
+              "tracked_sync": "on, tracking.mode=sync"}
+    for mode, label in labels.items():
+        r = st[mode]
+        rec = "" if r["recorded_after_s"] is None else f"{r['recorded_after_s']:.2f}"
+        print(f"  {label:<34} {r['median_s']:>9.2f} {r['min_s']:>7.2f} {r['max_s']:>7.2f} {rec:>12}")
+    print(f"  DP kernel of the same run (best): {kernel_s:.3f} s")
+    ok = st["tracked"]["median_s"] <= st["target_s"]
+    print(f"  target hev dp cycle=udds <= {st['target_s']} s (tracked, median): {ok} "
+          f"({st['tracked']['median_s']:.2f} s)")
+
+
 def _scaling(pt, udds, problem, repeats: int, quick: bool):
     """The kernel time as one factor of N * S * A varies from the default; a linear fit of it."""
     variants = [("N", 342, 0.001, 500.0), ("N", 684, 0.001, 500.0), ("N", 1369, 0.001, 500.0),
@@ -188,11 +250,13 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
 
     rows, a_step, b_eval, resid = _scaling(pt, udds, problem, repeats, quick)
     startup = None if quick else _startup()
+    startup_repeats = None if quick else _startup_repeats()
     whole = None if startup is None else startup["hev_dp_udds_uncached_s"]
     load1 = os.getloadavg()
     print("")
     if startup is not None:
         _print_startup(startup)
+        _print_startup_repeats(startup_repeats, best_nb)
     print(f"targets: kernel <= 0.15 s: {best_nb <= 0.15} ({best_nb:.3f} s); >= 8x numpy: {speedup >= 8.0} "
           f"({speedup:.1f}x)" + ("" if whole is None else f"; whole command < 10 s: {whole < 10.0} ({whole:.1f} s)"))
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
@@ -203,6 +267,7 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
         "kernel_s_numba": best_nb, "kernel_s_numba_median": med_nb, "kernel_s_numpy": best_np,
         "numpy_steps": ref_steps.n, "speedup": speedup, "fuel_g_numba": fig_nb["fuel_g"],
         "fuel_g_numpy": fig_np["fuel_g"], "scaling": rows, "hev_dp_udds_wall_s": whole, "startup": startup,
+        "startup_repeats": startup_repeats,
         "fit_s_per_step": float(a_step), "fit_s_per_evaluation": float(b_eval), "fit_max_rel_residual": resid,
     }
     if json_path:
