@@ -181,9 +181,10 @@ def report(ctx: typer.Context) -> None:
 
 
 @app.command("runs")
-def runs(repair: bool = typer.Option(False, "--repair", help="mark the orphaned runs KILLED")) -> None:
-    """List MLflow runs still RUNNING and whether their process is alive; --repair marks those
-    whose process is gone (a killed job) KILLED."""
+def runs(repair: bool = typer.Option(False, "--repair", help="record the pending journals, mark the orphaned "
+                                     "runs KILLED")) -> None:
+    """List background-tracked runs not in MLflow yet and MLflow runs still RUNNING; --repair
+    records the journals whose recorder is gone and marks runs whose process is gone KILLED."""
     from pipelines import runs as runs_stage  # lazy: see the module docstring
 
     raise typer.Exit(runs_stage.main(repair))
