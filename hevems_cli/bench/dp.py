@@ -124,34 +124,38 @@ def _print_startup(st: dict) -> None:
 
 STARTUP_REPEATS = 5
 STARTUP_TARGET_S = 1.5  # issue 12
-STARTUP_MODES = {"tracked": [], "untracked": ["tracking.enabled=false"], "tracked_sync": ["tracking.mode=sync"]}
+STARTUP_MODES = {"tracked": [], "untracked": ["tracking.enabled=false"], "tracked_sync": ["tracking.mode=sync"],
+                 "tracked_no_plots": ["dp.plots=false"]}
 
 
 def _startup_repeats(repeats: int = STARTUP_REPEATS) -> dict:
     """`hev dp cycle=udds` exactly as typed, each run in a new empty folder (its own ./mlflow.db and
     DP cache: the kernel runs), numba's cache warm: median and range of the process's wall seconds,
-    tracked (the default, tracking.mode=background), untracked, and tracked in sync mode. After a
-    background run the bench waits, uncounted, until its recorder has logged the run (so that it does
-    not load the next repeat) and reports that delay too."""
+    tracked (the default, tracking.mode=background), untracked, tracked in sync mode, and tracked
+    without the figures (what matplotlib costs). The modes take turns within each repeat, so that a
+    change of load touches all of them. After a background run the bench waits, uncounted, until
+    its recorder has logged the run (so that it does not load the next one) and reports that delay."""
     hev = str(Path(sys.executable).with_name("hev"))
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env["HEV_NO_PROGRESS"] = "1"
-    out: dict = {"repeats": repeats, "target_s": STARTUP_TARGET_S}
+    walls: dict[str, list[float]] = {mode: [] for mode in STARTUP_MODES}
+    recorded: dict[str, list[float]] = {mode: [] for mode in STARTUP_MODES}
     with tempfile.TemporaryDirectory() as tmp:
         warm = Path(tmp, "warm")
         warm.mkdir()
         _wall([hev, "dp", "cycle=udds", "tracking.enabled=false"], str(warm), env)  # numba's cache filled
-        for mode, extra in STARTUP_MODES.items():
-            walls, recorded = [], []
-            for i in range(repeats):
+        for i in range(repeats):
+            for mode, extra in STARTUP_MODES.items():
                 folder = Path(tmp, f"{mode}{i}")
                 folder.mkdir()
-                walls.append(_wall([hev, "dp", "cycle=udds", *extra], str(folder), env))
+                walls[mode].append(_wall([hev, "dp", "cycle=udds", *extra], str(folder), env))
                 t0 = time.perf_counter()
                 if _wait_recorded(folder):
-                    recorded.append(time.perf_counter() - t0)
-            out[mode] = {"median_s": statistics.median(walls), "min_s": min(walls), "max_s": max(walls),
-                         "runs_s": walls, "recorded_after_s": statistics.median(recorded) if recorded else None}
+                    recorded[mode].append(time.perf_counter() - t0)
+    out: dict = {"repeats": repeats, "target_s": STARTUP_TARGET_S}
+    for mode, w in walls.items():
+        out[mode] = {"median_s": statistics.median(w), "min_s": min(w), "max_s": max(w), "runs_s": w,
+                     "recorded_after_s": statistics.median(recorded[mode]) if recorded[mode] else None}
     return out
 
 
@@ -169,7 +173,7 @@ def _print_startup_repeats(st: dict, kernel_s: float) -> None:
           "(numba cache warm)")
     print(f"  {'tracking':<34} {'median_s':>9} {'min_s':>7} {'max_s':>7} {'recorded +s':>12}")
     labels = {"tracked": "on (default: mode=background)", "untracked": "off (tracking.enabled=false)",
-              "tracked_sync": "on, tracking.mode=sync"}
+              "tracked_sync": "on, tracking.mode=sync", "tracked_no_plots": "on, dp.plots=false (no matplotlib)"}
     for mode, label in labels.items():
         r = st[mode]
         rec = "" if r["recorded_after_s"] is None else f"{r['recorded_after_s']:.2f}"
