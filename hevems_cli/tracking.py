@@ -70,13 +70,27 @@ def client(uri: str | None = None):
     os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")
     store = tracking_uri(uri)
     db = _sqlite_path(store) if store.startswith("sqlite:///") else None
-    if db is None or not db.parent.is_dir():
+    if db is None or not db.parent.is_dir() or _has_tables(db):
         return MlflowClient(tracking_uri=store)
     # two processes opening a new SQLite store both run MLflow's schema migrations and one fails
     # ("table ... already exists"): a background recorder and the next `hev` command do that
     with open(db.parent / f".{db.name}.init-lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         return MlflowClient(tracking_uri=store)
+
+
+def _has_tables(db: Path) -> bool:
+    """A SQLite file whose MLflow schema is complete (its alembic version stamped)."""
+    if not db.is_file():
+        return False
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=PROBE_TIMEOUT_S)
+        try:
+            return con.execute("SELECT count(*) FROM alembic_version").fetchone()[0] > 0
+        finally:
+            con.close()
+    except sqlite3.Error:  # no such table yet, or busy: take the lock
+        return False
 
 
 def resolve_run(ref: str | Path, artifact_path: str, uri: str | None = None) -> Path:
@@ -637,15 +651,26 @@ def record_journal(journal: Path) -> str | None:
         if not mine:
             return None
         j = read_journal(journal)
-        if not j.get("recorded"):
-            try:
-                j = _replay(journal, j)
-            except HevError:
-                raise
-            except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
-                raise _store_error(j["store"], exc, f"recording {journal}") from exc
-        _drop_pointer(j, journal)
+        with _working_dir(j["cwd"]):  # a relative store URI, new experiments' ./mlartifacts: the stage's
+            if not j.get("recorded"):
+                try:
+                    j = _replay(journal, j)
+                except HevError:
+                    raise
+                except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
+                    raise _store_error(j["store"], exc, f"recording {journal}") from exc
+            _drop_pointer(j, journal)
         return j["recorded"]["run_id"]
+
+
+@contextmanager
+def _working_dir(folder: str):
+    previous = Path.cwd()
+    os.chdir(folder)
+    try:
+        yield
+    finally:
+        os.chdir(previous)
 
 
 def _replay(journal: Path, j: dict) -> dict:
@@ -657,12 +682,7 @@ def _replay(journal: Path, j: dict) -> dict:
             mc.delete_run(j["partial_run_id"])
         except Exception as exc:  # gone already, or never created
             log.info("partial run %s: %s", j["partial_run_id"], exc)
-    old_cwd = Path.cwd()
-    os.chdir(j["cwd"])  # a new experiment's artifacts go to <cwd of the stage>/mlartifacts
-    try:
-        exp_id = experiment_id(mc, j["experiment"], store)
-    finally:
-        os.chdir(old_cwd)
+    exp_id = experiment_id(mc, j["experiment"], store)
     tags = {**j["run_tags"], **process_tags()}  # this process holds the run RUNNING: `hev runs` checks it
     run = mc.create_run(exp_id, start_time=j["start_ms"], tags=tags, run_name=j["run_name"])
     run_id = run.info.run_id
