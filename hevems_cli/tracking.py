@@ -13,6 +13,10 @@
   `hev.pid_start`), so that `orphaned_runs` can find runs left RUNNING by a process that died.
 - `check_store` probes the store before a run starts: an unreachable server or an unusable SQLite
   file fails in seconds, in one line, instead of MLflow's minutes of retries and a traceback.
+- `tracking.mode=background` (a single run): the stage logs into a `JournalRun` (no mlflow import),
+  writes `tracking_journal.json` in its folder and a detached recorder (`hevems_cli.recorder`)
+  logs it to MLflow after the stage; `hev runs --repair` records any journal a dead recorder left
+  (docs/ARCHITECTURE.md, "Tracking").
 """
 
 from __future__ import annotations
