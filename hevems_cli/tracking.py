@@ -730,17 +730,24 @@ def pending_journals(store: str) -> list[dict]:
     recorder 'alive', 'gone' or 'none' (never started), oldest first."""
     folder = pending_dir(store)
     found = []
-    for pointer in sorted(folder.glob("*.json"), key=lambda p: p.stat().st_mtime) if folder.is_dir() else []:
+    for pointer in sorted(folder.glob("*.json"), key=_mtime) if folder.is_dir() else []:
         try:
             info = json.loads(pointer.read_text())
         except (OSError, ValueError):
-            continue  # being written (atomic rename) or damaged: the next listing sees it
+            continue  # recorded meanwhile (removed), or damaged: the next listing sees it
         pid = info.get("recorder_pid")
         state = "none" if pid is None else process_state({"hev.pid": str(pid), "hev.host": socket.gethostname(),
                                                           "hev.pid_start": info.get("recorder_pid_start")})
         found.append({"pointer": pointer, "journal": Path(info["journal"]), "stage": info.get("stage") or "?",
                       "recorder": state})
     return found
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:  # removed by its recorder meanwhile
+        return 0.0
 
 
 def record_pending(store: str, skip_alive: bool = True) -> list[tuple[Path, str | None]]:
