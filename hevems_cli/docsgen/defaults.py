@@ -1,0 +1,84 @@
+"""Config defaults stated in prose, checked against the composed configs.
+
+A claim is written "`KEY` defaults to VALUE" or "`KEY` (default VALUE)" (VALUE a number, true /
+false / null, a word, or `code`). KEY is looked up in every stage's composed config (and
+`hev train`'s for each agent); the claim holds when every config that has KEY has VALUE there.
+A KEY no config has is reported too (a renamed key leaves the docs stale).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from enum import Enum
+from functools import cache
+from pathlib import Path
+
+from hevems_cli.configs import compose_typed
+
+CLAIM_RE = re.compile(r"`(?P<key>[a-z_]\w*(?:\.\w+)+)`\s*(?:defaults? to|\(default)\s+"
+                      r"(?P<value>`[^`]+`|[-+]?\d[\d_]*(?:\.\d+)?(?:[eE][-+]?\d+)?|[A-Za-z_]\w*)")
+CONFIGS = (("simulate", ()), ("dp", ()), ("ingest", ()), ("eval", ()),
+           ("train", ("agent=ddpg",)), ("train", ("agent=ddpg_expert",)), ("train", ("agent=dql",)))
+MISSING = object()
+
+
+@cache
+def composed() -> tuple[tuple[str, object], ...]:
+    return tuple((" ".join(["hev", stage, *over]), compose_typed(stage, list(over))) for stage, over in CONFIGS)
+
+
+def lookup(cfg, key: str):
+    node = cfg
+    for part in key.split("."):
+        if dataclasses.is_dataclass(node) and hasattr(node, part):
+            node = getattr(node, part)
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            return MISSING
+    return node
+
+
+def same_value(stated: str, actual) -> bool:
+    stated = stated.strip("`")
+    if isinstance(actual, Enum):
+        actual = actual.value
+    if actual is None:
+        return stated in ("null", "None")
+    if isinstance(actual, bool):
+        return stated.lower() == str(actual).lower()
+    if isinstance(actual, int | float):
+        try:
+            return math.isclose(float(stated.replace("_", "")), float(actual), rel_tol=1e-12, abs_tol=0.0)
+        except ValueError:
+            return False
+    return stated == str(actual)
+
+
+def check_text(text: str, where: str) -> list[str]:
+    """One line per claim in `text` that the composed configs contradict."""
+    problems = []
+    for m in CLAIM_RE.finditer(text):
+        key, value = m["key"], m["value"]
+        line = text.count("\n", 0, m.start()) + 1
+        found = [(name, lookup(cfg, key)) for name, cfg in composed()]
+        found = [(name, v) for name, v in found if v is not MISSING]
+        if not found:
+            problems.append(f"{where}:{line}: `{key}` is in no composed config (stated default {value})")
+            continue
+        wrong = [f"{v!r} in `{name} --cfg job`" for name, v in found if not same_value(value, v)]
+        if wrong:
+            problems.append(f"{where}:{line}: `{key}` stated default {value}, but {'; '.join(wrong)}")
+    return problems
+
+
+def check_files(paths: list[Path], root: Path) -> tuple[int, list[str]]:
+    """(number of claims found, problems) over `paths`."""
+    claims, problems = 0, []
+    for path in paths:
+        text = path.read_text(encoding="utf-8")
+        claims += len(CLAIM_RE.findall(text))
+        problems += check_text(text, str(path.relative_to(root)))
+    return claims, problems

@@ -1,0 +1,112 @@
+"""What `hev docs` does: regenerate the blocks into the files, or (`check`) compare them."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from hevems_cli.docsgen import defaults, markers
+from hevems_cli.docsgen.compare import differences
+from hevems_cli.docsgen.registry import BLOCKS, BY_NAME, FAST, PROSE, Block
+from hevems_cli.docsgen.runs import Runs
+from hevems_cli.errors import HevError
+from hevems_cli.io import atomic_write
+
+
+@dataclass
+class Options:
+    root: Path
+    check: bool = False
+    only: tuple[str, ...] = ()
+    slow: bool = False
+    quick: bool = False
+    from_dir: Path | None = None
+
+
+def caption(block: Block, commands: tuple[str, ...], runs: Runs) -> str:
+    made = ", ".join(f"`{c}`" for c in commands)
+    if block.kind == FAST:
+        tol = "exactly" if block.rel_tol == 0 else f"numbers within {block.rel_tol:.2g} relative"
+        return (f"*Made by {made}; `hev docs --only {block.name}` rewrites this block, "
+                f"`make docs-check` re-runs it ({tol}).*")
+    return (f"*Made by {made} {runs.stamp()}; `hev docs --slow --only {block.name}` rewrites this block "
+            "(not checked: timings and training vary run to run).*")
+
+
+def render(block: Block, runs: Runs) -> str:
+    made = block.produce(runs)
+    return f"{caption(block, made.commands, runs)}\n\n{made.body}\n"
+
+
+def selected(opts: Options) -> list[Block]:
+    unknown = [n for n in opts.only if n not in BY_NAME]
+    if unknown:
+        raise HevError(f"--only: no block {', '.join(unknown)} (blocks: {', '.join(BY_NAME)})")
+    if opts.only:
+        return [BY_NAME[n] for n in opts.only]
+    return [b for b in BLOCKS if b.kind == FAST or (opts.slow and not opts.check)]
+
+
+def prose_files(root: Path) -> list[Path]:
+    return sorted({p for pattern in PROSE for p in root.glob(pattern)})
+
+
+def check_markers(root: Path) -> list[str]:
+    """Every registered block has its markers in its file, and no file has a block nobody makes."""
+    problems = []
+    for path in prose_files(root):
+        rel = str(path.relative_to(root))
+        for name in markers.read_file_blocks(path):
+            if name not in BY_NAME or BY_NAME[name].path != rel:
+                problems.append(f"{rel}: block {name!r} is not made by any command (hevems_cli/docsgen/registry.py)")
+    for b in BLOCKS:
+        if b.name not in markers.read_file_blocks(root / b.path):
+            problems.append(f"{b.path}: block {b.name!r} has no markers")
+    return problems
+
+
+def check_block(block: Block, runs: Runs, root: Path) -> list[str]:
+    old = markers.read_file_blocks(root / block.path)[block.name]
+    return [f"{block.path} [{block.name}] {d}" for d in differences(old, render(block, runs), block.rel_tol)]
+
+
+def write_block(block: Block, runs: Runs, root: Path) -> bool:
+    path = root / block.path
+    text = path.read_text(encoding="utf-8")
+    new = markers.replace_block(text, block.name, render(block, runs), str(path))
+    if new != text:
+        atomic_write(path, lambda tmp: tmp.write_text(new, encoding="utf-8"))
+    return new != text
+
+
+def run(opts: Options, log=print) -> list[str]:
+    """Regenerate (or check) the selected blocks; returns the problems found (check mode: the
+    differences; both modes: markers and config-default claims)."""
+    problems = check_markers(opts.root)
+    runs = Runs(opts.root, quick=opts.quick, from_dir=opts.from_dir)
+    try:
+        for block in selected(opts):
+            if opts.check:
+                found = check_block(block, runs, opts.root)
+                problems += found
+                log(f"{block.path} [{block.name}]: {'differs' if found else 'as documented'}")
+            else:
+                changed = write_block(block, runs, opts.root)
+                log(f"{block.path} [{block.name}]: {'rewritten' if changed else 'unchanged'}")
+    finally:
+        runs.close()
+    claims, wrong = defaults.check_files(prose_files(opts.root), opts.root)
+    log(f"config defaults stated in prose: {claims} claim(s), {len(wrong)} contradicted")
+    return problems + wrong
+
+
+def main(opts: Options) -> int:
+    try:
+        problems = run(opts)
+    except HevError as exc:
+        print(f"hev docs: error: {exc}", file=sys.stderr)
+        return 2
+    for p in problems:
+        print(f"hev docs: {p}", file=sys.stderr)
+    return 1 if problems else 0

@@ -1,0 +1,39 @@
+"""NAME -> (file, producer, kind, tolerance) of every generated block."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from hevems_cli.docsgen import producers
+from hevems_cli.docsgen.producers import Made
+from hevems_cli.docsgen.runs import Runs
+
+FAST, SLOW = "fast", "slow"
+
+
+@dataclass(frozen=True)
+class Block:
+    name: str
+    path: str  # relative to the repository root
+    produce: Callable[[Runs], Made]
+    kind: str = FAST
+    rel_tol: float = 1e-3  # numbers of a fast block, relative; text is compared exactly
+
+
+BLOCKS = (
+    Block("rule-udds", "README.md", producers.rule_udds),
+    Block("cli-errors", "README.md", producers.cli_errors, rel_tol=0.0),
+    Block("demo", "README.md", producers.demo, kind=SLOW),
+    Block("dp-figures", "docs/dp.md", producers.dp_figures),
+    Block("ingest-counts", "docs/ingest.md", producers.ingest_counts, rel_tol=0.0),
+    Block("ingest-cycles", "docs/ingest.md", producers.ingest_cycles),
+    Block("bench-ingest", "BENCHMARKS.md", producers.bench("ingest"), kind=SLOW),
+    Block("bench-dp", "BENCHMARKS.md", producers.bench("dp"), kind=SLOW),
+    Block("bench-eval", "BENCHMARKS.md", producers.bench("eval"), kind=SLOW),
+    Block("bench-train", "BENCHMARKS.md", producers.bench("train"), kind=SLOW),
+    Block("bench-scale", "BENCHMARKS.md", producers.bench("scale"), kind=SLOW),
+)
+BY_NAME = {b.name: b for b in BLOCKS}
+# files whose prose is scanned for "`key` defaults to VALUE" claims (docsgen.defaults)
+PROSE = ("README.md", "BENCHMARKS.md", "docs/*.md")
