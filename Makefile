@@ -5,7 +5,7 @@ TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench reproduce clean wheel
+.PHONY: install demo test lint bench reproduce clean wheel docs docs-check
 
 $(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -37,6 +37,16 @@ bench: $(STAMP)
 	$(BIN)/hev bench ingest
 	$(BIN)/hev bench train --quick
 	$(BIN)/hev bench eval
+
+# every generated block of README.md, BENCHMARKS.md and docs/*.md from fresh runs, the demo and the
+# full benchmarks included (about an hour on 2 cores); `hev docs --help` for one block at a time
+docs: $(STAMP)
+	$(BIN)/hev docs --slow
+
+# re-run the fast blocks (DP, simulate, ingest, CLI errors, config defaults; ~1 min) and fail on a
+# difference beyond each block's stated tolerance (tests/test_docs.py runs the same check)
+docs-check: $(STAMP)
+	$(BIN)/hev docs --check
 
 clean:
 	rm -rf outputs multirun mlartifacts mlflow.db .pytest_cache build dist

@@ -1,4 +1,4 @@
-# Deep Q-learning over n_actions engine-power levels on [0, P_max], epsilon-greedy, target network.
+# Deep Q-learning over n_actions engine-power levels (0, then n_actions - 1 levels on [p_on_min_w, P_max]), epsilon-greedy, target network.
 defaults:
   - /schema/agent/dql@_here_  # hevems_cli.configs.train: the DQLConfig schema
   - _self_
