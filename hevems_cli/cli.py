@@ -10,6 +10,7 @@ and every command would pay for every other command's imports.
 from __future__ import annotations
 
 import importlib
+import inspect
 import subprocess
 import sys
 from pathlib import Path
@@ -148,11 +149,19 @@ app.add_typer(bench_app, name="bench")
 
 def _bench(name: str, help_text: str):
     def command(json_path: str = typer.Option(None, "--json", help="also write the figures to FILE"),
-                quick: bool = typer.Option(False, "--quick", help="a smaller, faster variant")) -> None:
+                quick: bool = typer.Option(False, "--quick", help="a smaller, faster variant"),
+                repeats: int = typer.Option(None, "--repeats", min=1,
+                                            help="repeats behind each ratio (median [min, max]; default 3)")) -> None:
         # by name, on demand: the benchmarks import torch and the DP kernel (~1-3 s), which no
         # other command should pay for
         module = importlib.import_module(f"hevems_cli.bench.{name}")
-        module.main(json_path=json_path, quick=quick)
+        if "repeats" in inspect.signature(module.main).parameters:
+            module.main(json_path=json_path, quick=quick, repeats=repeats)
+        elif repeats is not None:
+            print(f"hev bench {name}: error: --repeats: this benchmark reports no ratio over repeats", file=sys.stderr)
+            raise typer.Exit(2)
+        else:
+            module.main(json_path=json_path, quick=quick)
 
     bench_app.command(name, help=help_text)(command)
 

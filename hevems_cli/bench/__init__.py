@@ -3,6 +3,7 @@ against a baseline measured in the same run."""
 
 import os
 import platform
+import statistics
 from pathlib import Path
 
 import pandas as pd
@@ -29,3 +30,20 @@ def short_cycle_csv(where: Path) -> Path:
         c = Cycle.standard("japan_10_15")
         pd.DataFrame({"time_s": c.time_s[:210], "speed_mps": c.speed_mps[:210]}).to_csv(path, index=False)
     return path
+
+
+DEFAULT_REPEATS = 3  # `--repeats`: how often a benchmark repeats what its ratios are made of
+
+
+def spread(values) -> dict:
+    """Median and range of a figure over the repeats of one run: what is signal and what is noise."""
+    vals = sorted(float(v) for v in values)
+    return {"median": statistics.median(vals), "min": vals[0], "max": vals[-1], "n": len(vals)}
+
+
+def spread_text(values, fmt: str = ".2f") -> str:
+    """'median [min, max]' of `values` (just the value when there is one)."""
+    s = spread(values)
+    if s["n"] == 1:
+        return f"{s['median']:{fmt}}"
+    return f"{s['median']:{fmt}} [{s['min']:{fmt}}, {s['max']:{fmt}}]"

@@ -12,8 +12,9 @@ generation is not timed). Variants, all on that same file in the same run:
 - `hev ingest (openpyxl reader)`: the same pipeline with `ingest.reader=openpyxl`.
 
 Targets (issue 3): the whole ingest faster than openpyxl alone reads the file (ratio > 1) and at
-least 3x faster than the openpyxl-based ingest. Each variant runs `repeats` times (1 for the full
-file, 3 for --quick); the median is reported.
+least 3x faster than the openpyxl-based ingest. Each variant runs `repeats` times (`--repeats`,
+default 3), the variants taking turns within each repeat, so a ratio is taken within one repeat
+(both sides under the same load); seconds and ratios are reported as median [min, max].
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from pathlib import Path
 import fastexcel
 import pandas as pd
 
-from hevems_cli.bench import cpu_name
+from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, spread, spread_text
 from hevems_cli.bench import synthetic_logs as gen
 from hevems_cli.catalog import read_catalog
 from hevems_cli.cycles import load_trip
@@ -77,18 +78,43 @@ def bench_file(rows: int, cache: Path = Path(".hev_cache/bench")) -> Path:
     return path
 
 
-def _timed(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
-def main(json_path: str | None = None, quick: bool = False) -> dict:
+def _run_variants(variants, repeats: int) -> dict[str, list[float]]:
+    """Seconds per variant and repeat; the variants take turns within each repeat."""
+    seconds: dict[str, list[float]] = {name: [] for name, _fn in variants}
+    for r in range(repeats):
+        for name, fn in variants:
+            seconds[name].append(_timed(fn))
+            print(f"  repeat {r + 1}/{repeats} {name}: {seconds[name][-1]:.2f} s", flush=True)
+    return seconds
+
+
+def _rows(seconds: dict[str, list[float]], rows: int, cells: int) -> list[dict]:
+    """One row per variant: median seconds and throughput, and its ratios to both baselines per repeat."""
+    base_read = seconds["pandas + openpyxl: read only"]
+    base_ingest = seconds["hev ingest (openpyxl reader)"]
+    table = []
+    for name, secs in seconds.items():
+        med = statistics.median(secs)
+        x_read = [b / s for b, s in zip(base_read, secs, strict=True)]
+        x_ingest = [b / s for b, s in zip(base_ingest, secs, strict=True)]
+        table.append({"variant": name, "seconds": round(med, 3), "seconds_spread": spread(secs),
+                      "rows_per_s": round(rows / med), "cells_per_s": round(cells / med),
+                      "x_vs_openpyxl_read": round(statistics.median(x_read), 2), "x_vs_openpyxl_read_spread": spread(x_read),
+                      "x_vs_openpyxl_read_text": spread_text(x_read),
+                      "x_vs_openpyxl_ingest": round(statistics.median(x_ingest), 2),
+                      "x_vs_openpyxl_ingest_spread": spread(x_ingest), "x_vs_openpyxl_ingest_text": spread_text(x_ingest)})
+    return table
+
+
+def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
     rows = ROWS_QUICK if quick else ROWS_FULL
-    repeats = 3 if quick else 1
+    repeats = repeats or DEFAULT_REPEATS
     path = bench_file(rows)
     cols = len(pd.read_excel(path, engine="openpyxl", nrows=0).columns)
     cells = rows * cols
@@ -120,34 +146,29 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
         ("hev ingest (fastexcel)", ingest("fastexcel")),
         ("hev ingest (openpyxl reader)", ingest("openpyxl")),
     ]
-    results = {}
-    for name, fn in variants:
-        results[name] = _timed(fn, repeats)
-        print(f"  {name}: {results[name]:.2f} s", flush=True)
+    seconds = _run_variants(variants, repeats)
     shutil.rmtree(work, ignore_errors=True)
     shutil.rmtree(log, ignore_errors=True)
-    base_read = results["pandas + openpyxl: read only"]
-    base_ingest = results["hev ingest (openpyxl reader)"]
-    table = []
-    for name, sec in results.items():
-        table.append({"variant": name, "seconds": round(sec, 3), "rows_per_s": round(rows / sec),
-                      "cells_per_s": round(cells / sec), "x_vs_openpyxl_read": round(base_read / sec, 2),
-                      "x_vs_openpyxl_ingest": round(base_ingest / sec, 2)})
-    ours = results["hev ingest (fastexcel)"]
-    verdict = {"ingest_faster_than_openpyxl_read": ours < base_read,
-               "ingest_3x_faster_than_openpyxl_ingest": base_ingest / ours >= 3.0}
-    out = {"machine": _machine(), "command": f"hev bench ingest{' --quick' if quick else ''}",
+    table = _rows(seconds, rows, cells)
+    ours = next(r for r in table if r["variant"] == "hev ingest (fastexcel)")
+    # the targets on the worst repeat: a verdict the noise cannot flip
+    verdict = {"ingest_faster_than_openpyxl_read": ours["x_vs_openpyxl_read_spread"]["min"] > 1.0,
+               "ingest_3x_faster_than_openpyxl_ingest": ours["x_vs_openpyxl_ingest_spread"]["min"] >= 3.0}
+    command = f"hev bench ingest{' --quick' if quick else ''} --repeats {repeats}"
+    out = {"machine": _machine(), "command": command,
            "file": {"rows": rows, "columns": cols, "cells": cells, "bytes": path.stat().st_size},
            "repeats": repeats, "results": table, "targets": verdict}
     print()
     print(f"machine: {out['machine']}")
     print(f"command: {out['command']}   file: {rows:,} rows x {cols} columns, {path.stat().st_size / 1e6:.1f} MB xlsx")
-    print(f"{'variant':<30} {'s':>8} {'rows/s':>10} {'cells/s':>12} {'x openpyxl read':>16} {'x openpyxl ingest':>18}")
+    print(f"{repeats} repeat(s); s, rows/s and cells/s of the median; ratios per repeat as median [min, max]")
+    print(f"{'variant':<30} {'s':>8} {'rows/s':>10} {'cells/s':>12} {'x openpyxl read':>22} {'x openpyxl ingest':>22}")
     for r in table:
         print(f"{r['variant']:<30} {r['seconds']:>8.2f} {r['rows_per_s']:>10,} {r['cells_per_s']:>12,} "
-              f"{r['x_vs_openpyxl_read']:>16.2f} {r['x_vs_openpyxl_ingest']:>18.2f}")
-    print(f"targets: ingest faster than openpyxl read: {verdict['ingest_faster_than_openpyxl_read']}; "
-          f">= 3x faster than openpyxl ingest: {verdict['ingest_3x_faster_than_openpyxl_ingest']}")
+              f"{r['x_vs_openpyxl_read_text']:>22} {r['x_vs_openpyxl_ingest_text']:>22}")
+    print(f"targets (worst repeat): ingest faster than openpyxl read: {verdict['ingest_faster_than_openpyxl_read']} "
+          f"({ours['x_vs_openpyxl_read_spread']['min']:.2f}x); >= 3x faster than openpyxl ingest: "
+          f"{verdict['ingest_3x_faster_than_openpyxl_ingest']} ({ours['x_vs_openpyxl_ingest_spread']['min']:.2f}x)")
     if json_path:
         write_json_atomic(Path(json_path), out)
     return out

@@ -182,13 +182,20 @@ def demo(runs: Runs) -> Made:
     return Made((command,), body)
 
 
+def bench_table(stdout: str) -> str:
+    """A benchmark's printed result: from its `machine:` line on (the progress lines before it left out)."""
+    lines = stdout.rstrip().splitlines()
+    start = next((i for i, ln in enumerate(lines) if ln.startswith("machine:")), 0)
+    return "\n".join(lines[start:])
+
+
 def bench(name: str):
     """A producer for `hev bench NAME` (with `--quick` under `hev docs --quick`): its printed output."""
 
     def produce(runs: Runs) -> Made:
         args = ("bench", name, *(("--quick",) if runs.quick else ()))
         done = runs.hev(*args)
-        return Made((done.command,), "```\n" + done.stdout.rstrip() + "\n```")
+        return Made((done.command,), "```\n" + bench_table(done.stdout) + "\n```")
 
     produce.__doc__ = f"BENCHMARKS.md: the output of `hev bench {name}`."
     return produce
