@@ -3,8 +3,10 @@
 1. UDDS (1369 steps x 701 SoC points x 115 engine powers), hard charge-sustaining band:
    `kernel_s` = backward recursion + forward pass (the forward pass is the same numba code for
    both, the reference being a reference for the recursion), JIT excluded (a one-step warm-up
-   compiles or loads the cache first). numba: best of `repeats`; numpy: one run (--quick: the
-   first 400 steps, scaled counts shown). The ratio is numpy / numba in the same run.
+   compiles or loads the cache first). numba: best of 7 (3 with --quick); numpy: one run per
+   repeat (--quick: the first 400 steps, scaled counts shown). The ratio is numpy / numba, one per
+   repeat (`--repeats`, default 3: a numpy run and a numba run back to back), shown as median
+   [min, max].
 2. Scaling: N (steps, a prefix of UDDS), S (SoC points) and A (actions) varied one at a time
    around the default; seconds, nominal evaluations N*S*A per second, nanoseconds per nominal
    evaluation, and a least-squares fit kernel_s = a N + b N S A (a fixed cost per step, thread
@@ -32,7 +34,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from hevems_cli.bench import cpu_name
+from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, spread, spread_text
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.cycles import Cycle
@@ -154,13 +156,27 @@ def _scaling(pt, udds, problem, repeats: int, quick: bool):
     return rows, a_step, b_eval, resid
 
 
-def main(json_path: str | None = None, quick: bool = False) -> dict:
+def _speedups(numpy_solver: Solver, numba_solver: Solver, rounds: int) -> tuple[list[float], float, dict]:
+    """numpy / numba kernel seconds, one ratio per round (the two runs back to back, under the same
+    load); also numpy's best seconds and its last figures."""
+    ratios, best_np, fig_np = [], float("inf"), {}
+    for _ in range(rounds):
+        t_np, _, fig_np = _kernel_time(numpy_solver, 1)
+        t_nb, _, _ = _kernel_time(numba_solver, 1)
+        ratios.append(t_np / t_nb)
+        best_np = min(best_np, t_np)
+    return ratios, best_np, fig_np
+
+
+def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
+    rounds = repeats or DEFAULT_REPEATS
     repeats = 3 if quick else 7
     pt = build_powertrain(VehicleConfig())
     udds = prepare_steps(pt, Cycle.standard("udds"))
     problem = ProblemConfig()
     load0 = os.getloadavg()
-    command = "hev bench dp" + (" --quick" if quick else "") + (f" --json {json_path}" if json_path else "")
+    command = ("hev bench dp" + (" --quick" if quick else "") + f" --repeats {rounds}"
+               + (f" --json {json_path}" if json_path else ""))
     print(f"machine: {_machine()}")
     print(f"command: {command}   load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
 
@@ -169,22 +185,18 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
     best_nb, med_nb, fig_nb = _kernel_time(nb, repeats)
     ref_steps = _head(udds, 400) if quick else udds
     npy = Solver(pt, ref_steps, problem, replace(DEFAULT, kernel="numpy"))
-    best_np, _, fig_np = _kernel_time(npy, 1)
-    if quick:  # the numpy run covered a prefix: compare per step
-        nb_prefix = Solver(pt, ref_steps, problem, DEFAULT)
-        best_nb_prefix, _, _ = _kernel_time(nb_prefix, repeats)
-        speedup = best_np / best_nb_prefix
-    else:
-        speedup = best_np / best_nb
+    # with --quick the numpy run covers a prefix: compare with numba on the same prefix
+    ratios, best_np, fig_np = _speedups(npy, Solver(pt, ref_steps, problem, DEFAULT) if quick else nb, rounds)
+    speedup = spread(ratios)["median"]
     n, s, a = nb.tables.n, nb.grid.s, nb.grid.a
     print(f"\nUDDS, default grid: {n} steps x {s} SoC x {a} actions = {n * s * a:,} evaluations "
           f"({nb.tables.evaluations * s:,} statically feasible), hard band |SoC_N - 0.6| <= 0.005")
     print(f"{'kernel':<8} {'steps':>6} {'kernel_s':>9} {'median_s':>9} {'backward_s':>11} {'forward_s':>10} "
-          f"{'fuel_g':>8} {'x numpy':>8}")
+          f"{'fuel_g':>8}  x numpy (median [min, max] of {rounds})")
     print(f"{'numba':<8} {n:>6} {best_nb:>9.4f} {med_nb:>9.4f} {fig_nb['backward_s']:>11.4f} "
-          f"{fig_nb['forward_s']:>10.4f} {fig_nb['fuel_g']:>8.2f} {speedup:>8.1f}")
+          f"{fig_nb['forward_s']:>10.4f} {fig_nb['fuel_g']:>8.2f}  {spread_text(ratios, '.1f')}")
     print(f"{'numpy':<8} {ref_steps.n:>6} {best_np:>9.4f} {best_np:>9.4f} {fig_np['backward_s']:>11.4f} "
-          f"{fig_np['forward_s']:>10.4f} {fig_np['fuel_g']:>8.2f} {1.0:>8.1f}")
+          f"{fig_np['forward_s']:>10.4f} {fig_np['fuel_g']:>8.2f}  1.0")
 
     rows, a_step, b_eval, resid = _scaling(pt, udds, problem, repeats, quick)
     startup = None if quick else _startup()
@@ -193,15 +205,15 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
     print("")
     if startup is not None:
         _print_startup(startup)
-    print(f"targets: kernel <= 0.15 s: {best_nb <= 0.15} ({best_nb:.3f} s); >= 8x numpy: {speedup >= 8.0} "
-          f"({speedup:.1f}x)" + ("" if whole is None else f"; whole command < 10 s: {whole < 10.0} ({whole:.1f} s)"))
+    print(f"targets: kernel <= 0.15 s: {best_nb <= 0.15} ({best_nb:.3f} s); >= 8x numpy: {min(ratios) >= 8.0} "
+          f"(worst repeat {min(ratios):.1f}x)" + ("" if whole is None else f"; whole command < 10 s: {whole < 10.0} ({whole:.1f} s)"))
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
 
     figures = {
         "machine": _machine(), "command": command, "quick": quick, "load_average_before": load0,
         "load_average_after": load1, "steps": n, "soc_points": s, "action_points": a, "evaluations": n * s * a,
         "kernel_s_numba": best_nb, "kernel_s_numba_median": med_nb, "kernel_s_numpy": best_np,
-        "numpy_steps": ref_steps.n, "speedup": speedup, "fuel_g_numba": fig_nb["fuel_g"],
+        "numpy_steps": ref_steps.n, "speedup": speedup, "speedup_spread": spread(ratios), "fuel_g_numba": fig_nb["fuel_g"],
         "fuel_g_numpy": fig_np["fuel_g"], "scaling": rows, "hev_dp_udds_wall_s": whole, "startup": startup,
         "fit_s_per_step": float(a_step), "fit_s_per_evaluation": float(b_eval), "fit_max_rel_residual": resid,
     }

@@ -13,7 +13,9 @@ with `perf_counter_ns` over every step of a cycle (UDDS; `--quick`: NYCC), repea
 
 The networks have the default architecture of `hev train` (AgentConfig.hidden, EnvConfig.features)
 with seeded random weights: latency depends on the architecture, not on the weights. Target:
-< 100 µs per decision (SPEC / issue 6).
+< 100 µs per decision (SPEC / issue 6). `x rule` is the ratio of the mean per pass over the cycle
+(`--repeats` passes, default 5; 3 with --quick) to the rule's mean in the same pass, shown as
+median [min, max] over the passes.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hevems_cli.bench import cpu_name
+from hevems_cli.bench import cpu_name, spread, spread_text
 
 TARGET_US = 100.0
 
@@ -117,7 +119,7 @@ def _ort_decider(path, features, steps):
     return decide
 
 
-def main(json_path: str | None = None, quick: bool = False) -> dict:
+def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
     from hevems_cli import export as E
     from hevems_cli.configs.common import VehicleConfig
     from hevems_cli.configs.simulate import RuleControllerConfig
@@ -127,20 +129,22 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
     from hevems_cli.model.build import build_powertrain
 
     torch.set_num_threads(1)
-    cycle_name, repeats = ("nycc", 3) if quick else ("udds", 5)
+    cycle_name = "nycc" if quick else "udds"
+    repeats = repeats or (3 if quick else 5)
     pt = build_powertrain(VehicleConfig())
     steps = prepare_steps(pt, Cycle.standard(cycle_name))
     rule = rule_policy(RuleControllerConfig(), steps, pt.pe_max_w)
     # realistic SoC per step: the rule's own trajectory
     socs = rollout(pt, steps, rule, 0.6, 0.6, 500.0)["soc"].to_numpy(float)
     ks = list(range(steps.n))
-    command = "hev bench eval" + (" --quick" if quick else "")
+    command = "hev bench eval" + (" --quick" if quick else "") + f" --repeats {repeats}"
     rows: list[dict] = []
 
     def add(variant, net, decide, note=""):
         with torch.inference_mode():  # a deployed controller holds no autograd state
             us = _time(decide, ks, socs, repeats)
         rows.append({"variant": variant, "network": net, "mean_us": float(us.mean()),
+                     "pass_mean_us": [float(m) for m in us.reshape(repeats, -1).mean(axis=1)],
                      "p50_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "calls": int(len(us)),
                      "note": note})
 
@@ -166,19 +170,24 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
                 add("ONNX Runtime", net, _ort_decider(d / "policy.onnx", feats, steps))
     base = rows[0]["mean_us"]
     for r in rows:
+        per_pass = [m / b for m, b in zip(r["pass_mean_us"], rows[0]["pass_mean_us"], strict=True)]
         r["x_rule"] = r["mean_us"] / base
+        r["x_rule_spread"] = spread(per_pass)
+        r["x_rule_text"] = spread_text(per_pass, ".1f")
         r["meets_target"] = r["mean_us"] < TARGET_US if r["network"] != "-" else None
 
     machine = _machine()
     print(f"machine: {machine}")
     print(f"command: {command}  (cycle {cycle_name}, {steps.n} steps x {repeats} repeats, batch 1)")
-    head = f"{'variant':<26} {'network':<14} {'mean_us':>9} {'p50_us':>8} {'p99_us':>8} {'x rule':>8}  < {TARGET_US:.0f} us"
+    print("x rule: per pass over the cycle, median [min, max]")
+    head = (f"{'variant':<26} {'network':<14} {'mean_us':>9} {'p50_us':>8} {'p99_us':>8} {'x rule':>21}"
+            f"  < {TARGET_US:.0f} us")
     print(head)
     print("-" * len(head))
     for r in rows:
         ok = "-" if r["meets_target"] is None else ("yes" if r["meets_target"] else "NO")
         print(f"{r['variant']:<26} {r['network']:<14} {r['mean_us']:>9.2f} {r['p50_us']:>8.2f} {r['p99_us']:>8.2f} "
-              f"{r['x_rule']:>8.1f}  {ok}")
+              f"{r['x_rule_text']:>21}  {ok}")
     if not ort_ok:
         print("ONNX Runtime: not installed (optional), not measured"
               + ("" if onnx_ok else "; ONNX exporter not installed either"))

@@ -17,6 +17,8 @@ until the greedy actor is within 5 % and 3 % of DP (SoC-corrected) on the traini
    run (the machine is shared). Then the same with one env (the actor evaluated after every
    episode) for the first 16 episodes (--quick: 8), which resolves what rounds of 8 cannot.
    Ratios: episodes to 3 % against ddpg_expert's.
+Sections 1 and 2 run `--repeats` times (default 3): figures are the median over the repeats, each
+ratio (taken within one repeat) median [min, max].
 4. (not with --quick) the seed's 1000-episode ddpg_expert run (`experiment=paper`) on the
    training cycle, stopped at 30 min (`train.max_wall_s`): its wall time, or the time the
    measured episodes/s project.
@@ -35,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hevems_cli.bench import cpu_name
+from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, spread, spread_text
 from hevems_cli.configs import compose_typed
 from hevems_cli.io import atomic_write, write_json_atomic
 
@@ -147,6 +149,24 @@ def bench_updates(quick: bool) -> list[dict]:
     return rows
 
 
+def repeated(bench, repeats: int, keys: tuple[str, str], value: str, ratio: str, warm_up: bool = False) -> list[dict]:
+    """`bench()` run `repeats` times (after one discarded run when `warm_up`: numba's compilation
+    would otherwise be timed in the first); one row per (keys): `value` the median over the
+    repeats, `ratio` too, with `<ratio>_spread` and `<ratio>_text` (median [min, max])."""
+    if warm_up:
+        bench()
+    runs = [bench() for _ in range(repeats)]
+    rows = []
+    for i, first in enumerate(runs[0]):
+        same = [run[i] for run in runs]
+        assert all(tuple(r[k] for k in keys) == tuple(first[k] for k in keys) for r in same)
+        ratios = [r[ratio] for r in same]
+        rows.append({**{k: first[k] for k in keys}, value: statistics.median(r[value] for r in same),
+                     ratio: statistics.median(ratios), f"{ratio}_spread": spread(ratios),
+                     f"{ratio}_text": spread_text(ratios)})
+    return rows
+
+
 # ---------------------------------------------------------------- 3. convergence
 
 
@@ -236,21 +256,26 @@ def _median(vals):
     return statistics.median(vals) if vals else None
 
 
-def main(json_path: str | None = None, quick: bool = False) -> dict:
+def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
     torch.set_num_threads(1)
     cycle = _training_cycle()
-    command = "hev bench train" + (" --quick" if quick else "") + (f" --json {json_path}" if json_path else "")
+    repeats = repeats or DEFAULT_REPEATS
+    command = ("hev bench train" + (" --quick" if quick else "") + f" --repeats {repeats}"
+               + (f" --json {json_path}" if json_path else ""))
     machine = _machine()
     print(f"machine: {machine}\ncommand: {command}\ntraining cycle: {cycle}\n")
     t0 = time.perf_counter()
-    env_rows = bench_env(cycle, quick)
+    env_rows = repeated(lambda: bench_env(cycle, quick), repeats, ("what", "requests"), "steps_per_s",
+                        "ratio_vs_wrapper", warm_up=True)
+    print(f"{repeats} repeat(s): median; ratios median [min, max] over the repeats")
     print("| environment | requests | transitions/s | vs wrapper |\n|---|---|---:|---:|")
     for r in env_rows:
-        print(f"| {r['what']} | {r['requests']} | {r['steps_per_s']:,.0f} | {r['ratio_vs_wrapper']:.1f}x |")
-    upd_rows = bench_updates(quick)
+        print(f"| {r['what']} | {r['requests']} | {r['steps_per_s']:,.0f} | {r['ratio_vs_wrapper_text']} |")
+    upd_rows = repeated(lambda: bench_updates(quick), repeats, ("agent", "replay"), "updates_per_s",
+                        "ratio_vs_ddpg_uniform")
     print("\n| agent | replay | updates/s | vs ddpg uniform |\n|---|---|---:|---:|")
     for r in upd_rows:
-        print(f"| {r['agent']} | {r['replay']} | {r['updates_per_s']:,.0f} | {r['ratio_vs_ddpg_uniform']:.2f}x |")
+        print(f"| {r['agent']} | {r['replay']} | {r['updates_per_s']:,.0f} | {r['ratio_vs_ddpg_uniform_text']} |")
     out_root = Path(tempfile.mkdtemp(prefix="hev-bench-train-")) if json_path is None else \
         Path(json_path).resolve().with_suffix("").with_name(Path(json_path).stem + "_runs")
     workers = 1 if quick else min(2, os.cpu_count() or 1)
