@@ -26,12 +26,14 @@ class Options:
 
 def caption(block: Block, commands: tuple[str, ...], runs: Runs) -> str:
     made = ", ".join(f"`{c}`" for c in commands)
+    tol = None if block.rel_tol is None else (
+        "exactly" if block.rel_tol == 0 else f"numbers within {block.rel_tol:.2g} relative")
     if block.kind == FAST:
-        tol = "exactly" if block.rel_tol == 0 else f"numbers within {block.rel_tol:.2g} relative"
         return (f"*Made by {made}; `hev docs --only {block.name}` rewrites this block, "
                 f"`make docs-check` re-runs it ({tol}).*")
-    return (f"*Made by {made} {runs.stamp()}; `hev docs --slow --only {block.name}` rewrites this block "
-            "(not checked: timings and training vary run to run).*")
+    checked = ("not checked: timings and training vary run to run" if tol is None else
+               f"slow: `hev docs --check --slow` re-runs it, {tol}")
+    return f"*Made by {made} {runs.stamp()}; `hev docs --slow --only {block.name}` rewrites this block ({checked}).*"
 
 
 def render(block: Block, runs: Runs) -> str:
@@ -43,9 +45,14 @@ def selected(opts: Options) -> list[Block]:
     unknown = [n for n in opts.only if n not in BY_NAME]
     if unknown:
         raise HevError(f"--only: no block {', '.join(unknown)} (blocks: {', '.join(BY_NAME)})")
-    if opts.only:
-        return [BY_NAME[n] for n in opts.only]
-    return [b for b in BLOCKS if b.kind == FAST or (opts.slow and not opts.check)]
+    chosen = [BY_NAME[n] for n in opts.only] if opts.only else [b for b in BLOCKS if b.kind == FAST or opts.slow]
+    if opts.check:  # a block without a tolerance cannot be compared with a fresh run
+        named = [n for n in opts.only if BY_NAME[n].rel_tol is None]
+        if named:
+            raise HevError(f"--check: {', '.join(named)} cannot be compared with a fresh run (timings, "
+                           "training); regenerate with `hev docs --slow --only NAME`")
+        return [b for b in chosen if b.rel_tol is not None]
+    return chosen
 
 
 def prose_files(root: Path) -> list[Path]:
@@ -67,8 +74,13 @@ def check_markers(root: Path) -> list[str]:
 
 
 def check_block(block: Block, runs: Runs, root: Path) -> list[str]:
+    """What differs between the block in its file and a fresh run; a slow block's caption (its date,
+    commit and machine) is left out of the comparison."""
     old = markers.read_file_blocks(root / block.path)[block.name]
-    return [f"{block.path} [{block.name}] {d}" for d in differences(old, render(block, runs), block.rel_tol)]
+    new = render(block, runs)
+    if block.kind != FAST:
+        old, new = old.split("\n", 1)[-1], new.split("\n", 1)[-1]
+    return [f"{block.path} [{block.name}] {d}" for d in differences(old, new, block.rel_tol)]
 
 
 def write_block(block: Block, runs: Runs, root: Path) -> bool:

@@ -199,3 +199,80 @@ def bench(name: str):
 
     produce.__doc__ = f"BENCHMARKS.md: the output of `hev bench {name}`."
     return produce
+
+
+# ---- docs/controllers.md: adaptive ECMS against DP and the rule (slow: ~15 `hev eval` jobs each) -------
+
+ECMS_CYCLES = ("udds", "hwfet", "wltc_class3b", "la92", "cycle1", "cycle2")
+KP_CYCLES = ("udds", "hwfet", "wltc_class3b", "la92")
+KP_VALUES = ("0", "1000", "2000", "4000")
+GRID_CYCLES = ("udds", "hwfet", "cycle1", "cycle2")
+GRID_STEPS_W = ("500", "250", "100", "50")
+
+
+def _grid_sweep(runs: Runs, stage: str, key: str, values: tuple[str, ...], cycles: tuple[str, ...],
+                *extra: str) -> tuple[str, dict[tuple[str, str], dict]]:
+    """`hev STAGE -m KEY=V1,... cycle=C1,... EXTRA`: summary per (value, cycle). Hydra's basic
+    launcher runs the product with the last override fastest; each job's cycle is checked."""
+    folder = f"{stage}_{key.replace('.', '_')}_sweep"
+    done = runs.hev(stage, "-m", f"{key}={','.join(values)}", f"cycle={','.join(cycles)}", *extra, *UNTRACKED,
+                    "hydra/launcher=basic", f"hydra.sweep.dir={folder}")
+    out = {}
+    for i, (value, cycle) in enumerate((v, c) for v in values for c in cycles):
+        summary = runs.summary(f"{folder}/{i}")
+        if summary.get("cycle") != cycle:
+            raise HevError(f"{folder}/{i}: job for cycle {cycle} reports cycle {summary.get('cycle')}")
+        out[(value, cycle)] = summary
+    return done.command, out
+
+
+def _ecms_row(cycle: str, name: str, ev: dict, low: dict) -> str:
+    m, dp = ev["methods"][name], ev["methods"]["dp"]
+    pct = f"**{m['pct_of_dp']:.2f}**" if name == "ecms" else f"{m['pct_of_dp']:.2f}"
+    return (f"| {cycle} | {name} | {m['fuel_g']:.1f} | {m['soc_final']:.3f} | {low['soc_min']:.3f} "
+            f"| {m['fuel_corrected_g']:.1f} | {dp['fuel_corrected_g']:.1f} | {pct} | {m['cost_total']:.1f} "
+            f"| {dp['cost_total']:.1f} |")
+
+
+def ecms_vs_dp(runs: Runs) -> Made:
+    """docs/controllers.md: ECMS and the rule against DP on six cycles (`hev eval` without a policy)."""
+    ev_command, evals = _grid_sweep(runs, "eval", "eval.ecms.k_p", ("2000",), ECMS_CYCLES, "eval.plots=false")
+    sim_command, sims = _grid_sweep(runs, "simulate", "controller", ("ecms", "rule"), ECMS_CYCLES, "plots=false")
+    rows = ["| cycle | method | fuel g | SoC_N | lowest SoC | corrected g | DP corrected g | % of DP | Eq. 10 cost "
+            "| DP cost |", "|---|---|---|---|---|---|---|---|---|---|"]
+    ecms_pct, above_rule, cost_over = [], [], []
+    for cycle in ECMS_CYCLES:
+        ev = evals[("2000", cycle)]
+        rows += [_ecms_row(cycle, name, ev, sims[(name, cycle)]) for name in ("ecms", "rule")]
+        ms = ev["methods"]
+        ecms_pct.append(ms["ecms"]["pct_of_dp"])
+        above_rule.append(ms["ecms"]["pct_of_dp"] - ms["rule"]["pct_of_dp"])
+        cost_over.append(100.0 * (ms["ecms"]["cost_total"] / ms["dp"]["cost_total"] - 1.0))
+    reading = (f"ECMS: {min(ecms_pct):.1f}-{max(ecms_pct):.1f} % of DP's SoC-corrected fuel economy, "
+               f"{min(above_rule):.1f}-{max(above_rule):.1f} points above the rule; its Eq. 10 cost "
+               f"{min(cost_over):.0f}-{max(cost_over):.0f} % above DP's.")
+    return Made((ev_command, sim_command), "\n".join(rows) + "\n\n" + reading)
+
+
+def ecms_k_p(runs: Runs) -> Made:
+    """docs/controllers.md: ECMS's feedback gain k_p: % of DP / lowest SoC / Eq. 10 cost."""
+    ev_command, evals = _grid_sweep(runs, "eval", "eval.ecms.k_p", KP_VALUES, KP_CYCLES, "eval.plots=false")
+    sim_command, sims = _grid_sweep(runs, "simulate", "ecms.k_p", KP_VALUES, KP_CYCLES, "controller=ecms",
+                                    "plots=false")
+    rows = ["| k_p | " + " | ".join(KP_CYCLES) + " |", "|---|" + "---|" * len(KP_CYCLES)]
+    for k in KP_VALUES:
+        cells = [f"{evals[(k, c)]['methods']['ecms']['pct_of_dp']:.2f} / {sims[(k, c)]['soc_min']:.3f} / "
+                 f"{evals[(k, c)]['methods']['ecms']['cost_total']:.0f}" for c in KP_CYCLES]
+        rows.append(f"| {k} | " + " | ".join(cells) + " |")
+    return Made((ev_command, sim_command), "\n".join(rows))
+
+
+def ecms_grid_step(runs: Runs) -> Made:
+    """docs/controllers.md: ECMS's candidate grid step: % of DP."""
+    command, evals = _grid_sweep(runs, "eval", "eval.ecms.grid_step_w", GRID_STEPS_W, GRID_CYCLES,
+                                   "eval.plots=false")
+    rows = ["| Δ W | " + " | ".join(GRID_CYCLES) + " |", "|---|" + "---|" * len(GRID_CYCLES)]
+    for w in GRID_STEPS_W:
+        rows.append(f"| {w} | " + " | ".join(f"{evals[(w, c)]['methods']['ecms']['pct_of_dp']:.2f}"
+                                              for c in GRID_CYCLES) + " |")
+    return Made((command,), "\n".join(rows))
