@@ -168,18 +168,19 @@ def demo_reading(summary: dict) -> str:
 def demo(runs: Runs) -> Made:
     """README: the comparison table `hev demo` prints, from an existing run (`--from`) or a new one."""
     if runs.from_dir is None:
-        out = runs.root / "outputs" / "demo" / time.strftime("docs-%Y-%m-%d_%H-%M-%S")
-        runs.hev("demo", "--out", str(out))
-        from_dir, command = out, "hev demo"
+        from_dir = runs.root / "outputs" / "demo" / time.strftime("docs-%Y-%m-%d_%H-%M-%S")
+        runs.hev("demo", "--out", str(from_dir))
+        origin = "a new run"
     else:
-        from_dir, command = runs.from_dir, "hev demo"
+        from_dir = runs.from_dir
+        origin = "an existing run: date, commit and machine above are of this rendering, the run's are its folder's"
     path = _eval_summary_path(from_dir)
     summary = json.loads(path.read_text())
     written = time.strftime("%Y-%m-%d %H:%M", time.localtime(os.path.getmtime(path)))
     where = os.path.relpath(path, runs.root) if path.is_relative_to(runs.root) else str(path)
-    body = (f"From `{where}` (written {written}); comparison on {summary['cycle']}:\n\n"
+    body = (f"From `{where}` (written {written}; {origin}); comparison on {summary['cycle']}:\n\n"
             f"```\n{text_table(summary)}\n```\n\n{demo_reading(summary)}")
-    return Made((command,), body)
+    return Made(("hev demo",), body)
 
 
 def bench_table(stdout: str) -> str:
