@@ -249,7 +249,9 @@ def ecms_vs_dp(runs: Runs) -> Made:
         ecms_pct.append(ms["ecms"]["pct_of_dp"])
         above_rule.append(ms["ecms"]["pct_of_dp"] - ms["rule"]["pct_of_dp"])
         cost_over.append(100.0 * (ms["ecms"]["cost_total"] / ms["dp"]["cost_total"] - 1.0))
-    reading = (f"ECMS: {min(ecms_pct):.1f}-{max(ecms_pct):.1f} % of DP's SoC-corrected fuel economy, "
+    lambda0 = evals[("2000", ECMS_CYCLES[0])]["methods"]["ecms"]["lambda0_g_per_soc"]
+    reading = (f"ECMS (λ₀ = {lambda0:.1f} g per unit SoC from vehicle data): "
+               f"{min(ecms_pct):.1f}-{max(ecms_pct):.1f} % of DP's SoC-corrected fuel economy, "
                f"{min(above_rule):.1f}-{max(above_rule):.1f} points above the rule; its Eq. 10 cost "
                f"{min(cost_over):.0f}-{max(cost_over):.0f} % above DP's.")
     return Made((ev_command, sim_command), "\n".join(rows) + "\n\n" + reading)
