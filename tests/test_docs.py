@@ -99,3 +99,13 @@ def test_every_block_is_registered_once_and_has_its_markers():
 def test_docs_check_fast_blocks_match_a_fresh_run():
     problems = driver.run(driver.Options(root=REPO, check=True), log=lambda _line: None)
     assert problems == []
+
+
+def test_a_marker_quoted_in_prose_is_not_a_block():
+    text = "Blocks sit between `<!-- hev-docs:begin NAME -->` markers.\n<!-- hev-docs:begin x -->\nb\n<!-- hev-docs:end x -->\n"
+    assert markers.read_blocks(text) == {"x": "b\n"}
+
+
+def test_a_claim_at_the_end_of_a_sentence_is_read_whole():
+    ((_line, key, value, strict),) = defaults.claims("The key `ecms.k_p` defaults to 2000.")
+    assert (key, value, strict) == ("ecms.k_p", "2000", True)

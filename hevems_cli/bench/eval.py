@@ -179,6 +179,18 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
     machine = _machine()
     print(f"machine: {machine}")
     print(f"command: {command}  (cycle {cycle_name}, {steps.n} steps x {repeats} repeats, batch 1)")
+    _print_rows(rows, ort_ok, onnx_ok)
+    result = {"machine": machine, "command": command, "cycle": cycle_name, "steps": steps.n, "repeats": repeats,
+              "target_us": TARGET_US, "rows": rows, "onnxruntime": ort_ok}
+    if json_path:
+        from hevems_cli.io import write_json_atomic
+
+        write_json_atomic(Path(json_path), result)
+        print(f"wrote {json_path}", file=sys.stderr)
+    return result
+
+
+def _print_rows(rows: list[dict], ort_ok: bool, onnx_ok: bool) -> None:
     print("x rule: per pass over the cycle, median [min, max]")
     head = (f"{'variant':<26} {'network':<14} {'mean_us':>9} {'p50_us':>8} {'p99_us':>8} {'x rule':>21}"
             f"  < {TARGET_US:.0f} us")
@@ -196,14 +208,6 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
     print(f"slowest network path: {worst['variant']} {worst['network']} {worst['mean_us']:.1f} us "
           f"({'meets' if worst['mean_us'] < TARGET_US else 'misses'} the {TARGET_US:.0f} us target); "
           f"median over variants {statistics.median(r['mean_us'] for r in nets):.1f} us")
-    result = {"machine": machine, "command": command, "cycle": cycle_name, "steps": steps.n, "repeats": repeats,
-              "target_us": TARGET_US, "rows": rows, "onnxruntime": ort_ok}
-    if json_path:
-        from hevems_cli.io import write_json_atomic
-
-        write_json_atomic(Path(json_path), result)
-        print(f"wrote {json_path}", file=sys.stderr)
-    return result
 
 
 if __name__ == "__main__":  # pragma: no cover

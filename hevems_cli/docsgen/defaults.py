@@ -20,8 +20,8 @@ from pathlib import Path
 from hevems_cli.configs import compose_typed
 
 KEY = r"`(?P<key>[a-z_]\w*(?:\.\w+)+)`"
-NUMBER = r"[-+]?\d[\d_]*(?:\.\d+)?(?:[eE][-+]?\d+)?(?![\d.\w])"
-STRICT_RE = re.compile(KEY + r"\s*(?:defaults? to|\(default:?)\s+(?P<value>`[^`]+`|" + NUMBER + r"|[A-Za-z_]\w*)")
+NUMBER = r"[-+]?\d[\d_]*(?:\.\d+)?(?:[eE][-+]?\d+)?(?![\w])(?!\.\d)"  # a full stop may follow
+STRICT_RE = re.compile(KEY + r"\s*(?:defaults?\s+to|\(default:?)\s+(?P<value>`[^`]+`|" + NUMBER + r"|[A-Za-z_]\w*)")
 LOOSE_RE = re.compile(KEY + r"\s*(?:\(|=\s*|,\s*)(?P<value>" + NUMBER + ")")
 CONFIGS = (("simulate", ()), ("dp", ()), ("ingest", ()), ("eval", ()),
            ("train", ("agent=ddpg",)), ("train", ("agent=ddpg_expert",)), ("train", ("agent=dql",)))

@@ -7,9 +7,10 @@ from pathlib import Path
 
 from hevems_cli.errors import HevError
 
-BLOCK_RE = re.compile(r"<!-- hev-docs:begin (?P<name>[a-z0-9][a-z0-9-]*) -->\n(?P<body>.*?)"
-                      r"<!-- hev-docs:end (?P=name) -->", re.S)
-BEGIN_RE = re.compile(r"<!-- hev-docs:begin (?P<name>[^ ]+) -->")
+# a marker is a line of its own (a marker quoted inside a sentence is prose)
+BLOCK_RE = re.compile(r"^<!-- hev-docs:begin (?P<name>[a-z0-9][a-z0-9-]*) -->\n(?P<body>.*?)"
+                      r"^<!-- hev-docs:end (?P=name) -->$", re.S | re.M)
+BEGIN_RE = re.compile(r"^<!-- hev-docs:begin (?P<name>[^ ]+) -->$", re.M)
 
 
 def begin(name: str) -> str:
@@ -38,7 +39,7 @@ def replace_block(text: str, name: str, body: str, where: str = "") -> str:
     """`text` with the body of block `name` replaced by `body` (a trailing newline is added)."""
     read_blocks(text, where)  # well-formed first
     body = body if body.endswith("\n") else body + "\n"
-    pattern = re.compile(re.escape(begin(name)) + r"\n.*?" + re.escape(end(name)), re.S)
+    pattern = re.compile("^" + re.escape(begin(name)) + r"\n.*?^" + re.escape(end(name)) + "$", re.S | re.M)
     if not pattern.search(text):
         raise HevError(f"{where}: no block {name!r} (add '{begin(name)}' and '{end(name)}' where it goes)")
     return pattern.sub(lambda _m: f"{begin(name)}\n{body}{end(name)}", text, count=1)

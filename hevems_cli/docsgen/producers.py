@@ -7,6 +7,7 @@ figures off (`runs.UNTRACKED`, `*.plots=false`), which changes no number they qu
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import time
@@ -36,12 +37,17 @@ class Made:
     body: str
 
 
+def scratch_folder(args: tuple[str, ...]) -> str:
+    """A sweep's own folder in the scratch space: two different sweeps never share job folders."""
+    return f"{args[0]}_sweep_{hashlib.sha256(repr(args).encode()).hexdigest()[:10]}"
+
+
 def _sweep(runs: Runs, stage: str, key: str, values: tuple[str, ...], *extra: str) -> tuple[str, list[dict]]:
     """`hev STAGE -m KEY=V1,V2,... EXTRA` with the basic launcher (jobs in order): the command and
     one summary per value."""
-    folder = f"{stage}_sweep"
-    done = runs.hev(stage, "-m", f"{key}={','.join(values)}", *extra, *UNTRACKED, "hydra/launcher=basic",
-                    f"hydra.sweep.dir={folder}")
+    args = (stage, "-m", f"{key}={','.join(values)}", *extra, *UNTRACKED, "hydra/launcher=basic")
+    folder = scratch_folder(args)
+    done = runs.hev(*args, f"hydra.sweep.dir={folder}")
     return done.command, [runs.summary(f"{folder}/{i}") for i in range(len(values))]
 
 
@@ -215,9 +221,10 @@ def _grid_sweep(runs: Runs, stage: str, key: str, values: tuple[str, ...], cycle
                 *extra: str) -> tuple[str, dict[tuple[str, str], dict]]:
     """`hev STAGE -m KEY=V1,... cycle=C1,... EXTRA`: summary per (value, cycle). Hydra's basic
     launcher runs the product with the last override fastest; each job's cycle is checked."""
-    folder = f"{stage}_{key.replace('.', '_')}_sweep"
-    done = runs.hev(stage, "-m", f"{key}={','.join(values)}", f"cycle={','.join(cycles)}", *extra, *UNTRACKED,
-                    "hydra/launcher=basic", f"hydra.sweep.dir={folder}")
+    args = (stage, "-m", f"{key}={','.join(values)}", f"cycle={','.join(cycles)}", *extra, *UNTRACKED,
+            "hydra/launcher=basic")
+    folder = scratch_folder(args)
+    done = runs.hev(*args, f"hydra.sweep.dir={folder}")
     out = {}
     for i, (value, cycle) in enumerate((v, c) for v in values for c in cycles):
         summary = runs.summary(f"{folder}/{i}")
