@@ -201,7 +201,7 @@ def bench(name: str):
 
     def produce(runs: Runs) -> Made:
         args = ("bench", name, *(("--quick",) if runs.quick else ()))
-        done = runs.hev(*args)
+        done = runs.hev(*args, in_root=True)  # the generated logs and numba caches of earlier runs
         return Made((done.command,), "```\n" + bench_table(done.stdout) + "\n```")
 
     produce.__doc__ = f"BENCHMARKS.md: the output of `hev bench {name}`."

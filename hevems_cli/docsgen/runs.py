@@ -77,17 +77,19 @@ class Runs:
             self._scratch.cleanup()
             self._scratch = None
 
-    def hev(self, *args: str, timeout_s: float = 3600.0, check: bool = True) -> Finished:
-        """Run `hev ARGS` in the scratch folder (once per distinct ARGS); `check`: a non-zero
-        exit is an error quoting the command and its last error line."""
+    def hev(self, *args: str, timeout_s: float = 3600.0, check: bool = True, in_root: bool = False) -> Finished:
+        """Run `hev ARGS` in the scratch folder (`in_root`: in the repository, for the benchmarks'
+        caches under .hev_cache/) once per distinct ARGS; `check`: a non-zero exit is an error
+        quoting the command and its last error line."""
         if args not in self._done:
             env = {**os.environ, "HEV_NO_PROGRESS": "1"}
+            cwd = self.root if in_root else self.scratch
             try:
-                res = subprocess.run([*hev_executable(), *args], cwd=self.scratch, env=env, text=True,
+                res = subprocess.run([*hev_executable(), *args], cwd=cwd, env=env, text=True,
                                      capture_output=True, timeout=timeout_s)
             except subprocess.TimeoutExpired as exc:
                 raise HevError(f"`{shlex.join(['hev', *args])}` ran past {timeout_s:.0f} s") from exc
-            self._done[args] = Finished(args, res.returncode, res.stdout, res.stderr, self.scratch)
+            self._done[args] = Finished(args, res.returncode, res.stdout, res.stderr, cwd)
         done = self._done[args]
         if check and done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["(no output)"])[-1]
