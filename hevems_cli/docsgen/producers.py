@@ -24,7 +24,7 @@ from hevems_cli.evaluation.report import text_table
 DP_CYCLES = ("udds", "hwfet", "wltc_class3b", "nedc", "cycle1", "cycle2")
 SIMULATE_CYCLES = ("udds", "cycle1", "cycle2")
 NAMED_TRIPS = (("cycle1", "training"), ("cycle2", "unseen"))
-# tight band for "DP at the rule's final SoC": 1e-4 SoC is 0.8 A*s of the 8.1 Ah battery
+# tight band for "DP at the rule's final SoC": 1e-4 SoC is 2.9 A*s of the 8.1 Ah battery
 PINNED_TOL = 0.0001
 # README's examples of bad input: a typo'd key, and unknown options under -m
 ERROR_EXAMPLES = (("simulate", "vehicle.mass_kgg=1500"), ("train", "-m", "agent=dqll"),
@@ -48,7 +48,11 @@ def _sweep(runs: Runs, stage: str, key: str, values: tuple[str, ...], *extra: st
     args = (stage, "-m", f"{key}={','.join(values)}", *extra, *UNTRACKED, "hydra/launcher=basic")
     folder = scratch_folder(args)
     done = runs.hev(*args, f"hydra.sweep.dir={folder}")
-    return done.command, [runs.summary(f"{folder}/{i}") for i in range(len(values))]
+    summaries = [runs.summary(f"{folder}/{i}") for i in range(len(values))]
+    for i, (value, s) in enumerate(zip(values, summaries, strict=True)):
+        if key == "cycle" and s.get("cycle") != value:
+            raise HevError(f"{folder}/{i}: job for cycle {value} reports cycle {s.get('cycle')}")
+    return done.command, summaries
 
 
 def dp_sweep(runs: Runs) -> tuple[str, list[dict]]:
@@ -72,8 +76,8 @@ def dp_figures(runs: Runs) -> Made:
 def _pinned_dp(runs: Runs, cycle: str, soc_final: float) -> tuple[str, dict]:
     """DP on `cycle`, fuel only (delta = 0), with SoC_N pinned to `soc_final`."""
     done = runs.hev("dp", f"cycle={cycle}", "problem.delta=0", f"dp.terminal_soc={soc_final:.5f}",
-             f"dp.terminal_tol={PINNED_TOL:g}", "dp.cache=false", "dp.plots=false", "dp.progress=false",
-             *UNTRACKED, "hydra.run.dir=dp_pinned")
+                    f"dp.terminal_tol={PINNED_TOL:g}", "dp.cache=false", "dp.plots=false", "dp.progress=false",
+                    *UNTRACKED, "hydra.run.dir=dp_pinned")
     return done.command, runs.summary("dp_pinned")
 
 
