@@ -290,3 +290,33 @@ def ecms_grid_step(runs: Runs) -> Made:
         rows.append(f"| {w} | " + " | ".join(f"{evals[(w, c)]['methods']['ecms']['pct_of_dp']:.2f}"
                                               for c in GRID_CYCLES) + " |")
     return Made((command,), "\n".join(rows))
+
+
+# ---- what a stage writes --------------------------------------------------------------------------------
+
+def _listing(folder: Path) -> str:
+    """The files under `folder`, relative, sorted; a folder of many files as `NAME/ (N files)`."""
+    out = []
+    for path in sorted(folder.iterdir()):
+        if path.is_dir() and len(list(path.iterdir())) > 5:
+            out.append(f"`{path.name}/` ({len(list(path.iterdir()))} files)")
+        elif path.is_dir():
+            out += [f"`{p.relative_to(folder)}`" for p in sorted(path.rglob("*")) if p.is_file()]
+        else:
+            out.append(f"`{path.name}`")
+    return ", ".join(out)
+
+
+def dp_files(runs: Runs) -> Made:
+    """docs/dp.md: the files of a `hev dp` run directory and the keys of its summary.json."""
+    done = runs.hev("dp", "cycle=udds", "dp.progress=false", *UNTRACKED, "hydra.run.dir=dp_files")
+    keys = ", ".join(f"`{k}`" for k in runs.summary("dp_files"))
+    return Made((done.command,), f"Run directory: {_listing(runs.scratch / 'dp_files')}.\n\n`summary.json` keys: {keys}.")
+
+
+def ingest_files(runs: Runs) -> Made:
+    """docs/ingest.md: the files `hev ingest` writes (output folder and run directory), summary keys."""
+    command, summary, catalog_dir = _ingest(runs)
+    keys = ", ".join(f"`{k}`" for k in summary)
+    return Made((command,), f"Output folder: {_listing(catalog_dir)}.\n\nRun directory: "
+                            f"{_listing(runs.scratch / 'ingest')}.\n\n`summary.json` keys: {keys}.")
