@@ -6,6 +6,8 @@ and the config defaults stated in prose, and fails where the docs no longer matc
 
 from __future__ import annotations
 
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -13,7 +15,7 @@ import pytest
 from hevems_cli.docsgen import compare, defaults, driver, markers
 from hevems_cli.docsgen.producers import Made, demo_reading
 from hevems_cli.docsgen.registry import BLOCKS, FAST, Block
-from hevems_cli.docsgen.runs import Runs
+from hevems_cli.docsgen.runs import Runs, hev_executable
 from hevems_cli.errors import HevError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -109,3 +111,16 @@ def test_a_marker_quoted_in_prose_is_not_a_block():
 def test_a_claim_at_the_end_of_a_sentence_is_read_whole():
     ((_line, key, value, strict),) = defaults.claims("The key `ecms.k_p` defaults to 2000.")
     assert (key, value, strict) == ("ecms.k_p", "2000", True)
+
+
+def test_hev_docs_check_exits_1_naming_the_block_that_differs(tmp_path):
+    for rel in ("README.md", "BENCHMARKS.md", *(str(p.relative_to(REPO)) for p in (REPO / "docs").glob("*.md"))):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(REPO / rel, tmp_path / rel)
+    readme = tmp_path / "README.md"
+    readme.write_text(readme.read_text().replace("(exit code 2)", "(exit code 3)", 1))
+    res = subprocess.run([*hev_executable(), "docs", "--check", "--only", "cli-errors", "--root", str(tmp_path)],
+                         capture_output=True, text=True)
+    assert res.returncode == 1, res.stderr
+    (line,) = [ln for ln in res.stderr.splitlines() if "[cli-errors]" in ln]
+    assert "README.md [cli-errors] line" in line and "3 -> 2" in line
