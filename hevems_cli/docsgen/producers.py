@@ -320,3 +320,20 @@ def ingest_files(runs: Runs) -> Made:
     keys = ", ".join(f"`{k}`" for k in summary)
     return Made((command,), f"Output folder: {_listing(catalog_dir)}.\n\nRun directory: "
                             f"{_listing(runs.scratch / 'ingest')}.\n\n`summary.json` keys: {keys}.")
+
+
+def advisor_udds(runs: Runs) -> Made:
+    """docs/vehicles.md: the rule baseline on UDDS with the ADVISOR Prius, beside the default vehicle."""
+    vehicles = ("prius_jpn_advisor", "prius")
+    args = ("simulate", "-m", f"vehicle={','.join(vehicles)}", "cycle=udds", "plots=false", *UNTRACKED,
+            "hydra/launcher=basic")
+    folder = scratch_folder(args)
+    done = runs.hev(*args, f"hydra.sweep.dir={folder}")
+    adv, ths = (runs.summary(f"{folder}/{i}") for i in range(len(vehicles)))
+    for s, name in ((adv, vehicles[0]), (ths, vehicles[1])):
+        if s.get("controller") != "rule" or s.get("cycle") != "udds":
+            raise HevError(f"{folder}: the {name} job is not the rule on UDDS ({s.get('controller')}, {s.get('cycle')})")
+    return Made((done.command,), (
+        f"UDDS, {adv['distance_km']:.2f} km: **{adv['fuel_g']:.1f} g, {adv['fuel_l_per_100km']:.3f} L/100 km "
+        f"({adv['mpg']:.1f} mpg), SoC 0.600 → {adv['soc_final']:.3f}**; the THS-II default with the same "
+        f"controller: {ths['fuel_g']:.1f} g, {ths['fuel_l_per_100km']:.3f} L/100 km, SoC → {ths['soc_final']:.3f}."))

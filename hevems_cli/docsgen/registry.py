@@ -32,6 +32,7 @@ BLOCKS = (
     Block("ingest-cycles", "docs/ingest.md", producers.ingest_cycles),
     Block("ingest-files", "docs/ingest.md", producers.ingest_files, rel_tol=0.0),
     Block("dp-files", "docs/dp.md", producers.dp_files, rel_tol=0.0),
+    Block("advisor-udds", "docs/vehicles.md", producers.advisor_udds),
     Block("ecms-vs-dp", "docs/controllers.md", producers.ecms_vs_dp, kind=SLOW),
     Block("ecms-k-p", "docs/controllers.md", producers.ecms_k_p, kind=SLOW),
     Block("ecms-grid-step", "docs/controllers.md", producers.ecms_grid_step, kind=SLOW),
