@@ -13,9 +13,10 @@ with `perf_counter_ns` over every step of a cycle (UDDS; `--quick`: NYCC), repea
 
 The networks have the default architecture of `hev train` (AgentConfig.hidden, EnvConfig.features)
 with seeded random weights: latency depends on the architecture, not on the weights. Target:
-< 100 µs per decision (SPEC / issue 6). `x rule` is the ratio of the mean per pass over the cycle
-(`--repeats` passes, default 5; 3 with --quick) to the rule's mean in the same pass, shown as
-median [min, max] over the passes.
+< 100 µs per decision (SPEC / issue 6). `x rule` is the ratio of the median decision time per pass
+over the cycle (`--repeats` passes, default 5; 3 with --quick) to the rule's median in the same
+pass, shown as median [min, max] over the passes (medians: one descheduled call of a busy machine
+would otherwise dominate a pass's mean of sub-microsecond rule decisions).
 """
 
 from __future__ import annotations
@@ -144,7 +145,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
         with torch.inference_mode():  # a deployed controller holds no autograd state
             us = _time(decide, ks, socs, repeats)
         rows.append({"variant": variant, "network": net, "mean_us": float(us.mean()),
-                     "pass_mean_us": [float(m) for m in us.reshape(repeats, -1).mean(axis=1)],
+                     "pass_p50_us": [float(m) for m in np.median(us.reshape(repeats, -1), axis=1)],
                      "p50_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)), "calls": int(len(us)),
                      "note": note})
 
@@ -170,7 +171,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
                 add("ONNX Runtime", net, _ort_decider(d / "policy.onnx", feats, steps))
     base = rows[0]["mean_us"]
     for r in rows:
-        per_pass = [m / b for m, b in zip(r["pass_mean_us"], rows[0]["pass_mean_us"], strict=True)]
+        per_pass = [m / b for m, b in zip(r["pass_p50_us"], rows[0]["pass_p50_us"], strict=True)]
         r["x_rule"] = r["mean_us"] / base
         r["x_rule_spread"] = spread(per_pass)
         r["x_rule_text"] = spread_text(per_pass, ".1f")
@@ -191,7 +192,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
 
 
 def _print_rows(rows: list[dict], ort_ok: bool, onnx_ok: bool) -> None:
-    print("x rule: per pass over the cycle, median [min, max]")
+    print("x rule: p50 over the rule's p50, per pass over the cycle: median [min, max] of the passes")
     head = (f"{'variant':<26} {'network':<14} {'mean_us':>9} {'p50_us':>8} {'p99_us':>8} {'x rule':>21}"
             f"  < {TARGET_US:.0f} us")
     print(head)
