@@ -115,9 +115,10 @@ def ingest_counts(runs: Runs) -> Made:
 
 
 def _trip_row(name: str, role: str, trip: pd.Series) -> str:
+    repairs = f"{trip['repairs']} drop-out{'' if trip['repairs'] == 1 else 's'} repaired"
     return (f"| `{name}` ({role}) | `{trip['trip_id']}` | {trip['vehicle_id']} | {trip['duration_s']:.0f} s "
             f"| {trip['distance_km']:.2f} km | {trip['mean_speed_kmh']:.1f} / {trip['max_speed_kmh']:.1f} km/h "
-            f"| {100 * trip['idle_fraction']:.0f} % | {trip['repairs']} drop-outs repaired, {trip['repaired_s']:.0f} s, "
+            f"| {100 * trip['idle_fraction']:.0f} % | {repairs}, {trip['repaired_s']:.0f} s, "
             f"longest {trip['max_gap_s']:.0f} s |")
 
 
