@@ -181,7 +181,11 @@ def _one_line(exc: BaseException) -> str:
                 if ln not in parts:
                     parts.append(ln)
         exc = exc.__cause__ or exc.__context__
-    head = "; ".join(parts[:4]) or "invalid configuration"
+    opts = next((i for i, p in enumerate(parts) if p.startswith("Available options")), None)
+    if opts is not None:  # Hydra lists a group's options one per line: all of them, on one line
+        end = next((j for j in range(opts + 1, len(parts)) if parts[j].startswith("Config search path")), len(parts))
+        parts = [*parts[:opts], f"{parts[opts].rstrip(':')}: {', '.join(parts[opts + 1:end])}"]
+    head = "; ".join(parts[-4:] if opts is not None else parts[:4]) or "invalid configuration"
     if key and key not in head:
         head = f"{head} (key: {key})"
     return " ".join(head.split())

@@ -101,6 +101,17 @@ def test_cli_config_typo_names_the_key(tmp_path):
     assert "soc_stepp" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_an_unknown_group_option_lists_every_option_on_one_line(tmp_path):
+    from hevems_cli.paths import CONF_DIR
+
+    r = _hev(tmp_path, "cycle=nope")
+    assert r.returncode == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr
+    shipped = sorted(p.stem for p in (CONF_DIR / "cycle").glob("*.yaml"))
+    assert shipped and all(name in lines[0] for name in shipped)  # none cut off (the last ones were)
+
+
 def _cfg(tmp_path, **dp):
     """us06 on a coarse SoC grid, no plots, no cache."""
     return DPConfig(cycle=CycleConfig(name="us06"),
