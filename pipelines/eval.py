@@ -67,7 +67,7 @@ def _run_methods(case: EvalCase, sources: list[S.PolicySource]) -> dict[str, Met
     """Every baseline of the registry, then every policy, driven over the cycle."""
     runs = {name: b.run(case) for name, b in BASELINES.items()}
     for src in sources:
-        runs[src.name] = closed_loop(case, S.load(src).controller(case.steps))
+        runs[src.name] = closed_loop(case, S.load(src).controller(case.steps, case.pt))
         print(f"hev eval: {src.name} <- {src.ref}")
     return runs
 

@@ -21,6 +21,7 @@ from hevems_cli.agents.data import TrainingData
 from hevems_cli.agents.loop import Callback, Session
 from hevems_cli.agents.policy import save_policy
 from hevems_cli.configs.train import TrainConfig
+from hevems_cli.env.equivalence import action_meta
 from hevems_cli.errors import StageInterrupted
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.plots import _save, plot_soc, plt
@@ -89,7 +90,8 @@ def train(cfg: TrainConfig, out_dir: Path | None = None, run: StageRun | None = 
 
 def write_outputs(cfg: TrainConfig, result: library.TrainResult, out_dir: Path, run: StageRun) -> None:
     name = str(cfg.agent.name)
-    pdir = save_policy(out_dir / "policy", result.agent, name, list(cfg.agent.hidden), result.spec, config_dict(cfg))
+    pdir = save_policy(out_dir / "policy", result.agent, name, list(cfg.agent.hidden), result.spec, config_dict(cfg),
+                       action_meta(cfg.env, result.data.pt))
     curve = result.curve
     atomic_write(out_dir / "learning_curve.csv", lambda q: curve.to_csv(q, index=False))
     files = [out_dir / "learning_curve.csv"]

@@ -120,15 +120,22 @@ class Critic(nn.Module):
 class DDPG:
     """Networks, targets, optimisers, replay and noise state of one DDPG agent."""
 
-    def __init__(self, cfg: DDPGConfig, obs_dim: int, pe_max_w: float, num_envs: int):
+    def __init__(self, cfg: DDPGConfig, obs_dim: int, pe_max_w: float, num_envs: int, equivalence: bool = False):
         self.cfg = cfg
-        self.low_w = float(cfg.action_low_w)
-        self.high_w = float(cfg.action_high_w if cfg.action_high_w is not None else pe_max_w)
-        if self.high_w > pe_max_w + 1e-6:
-            raise ValueError(f"agent.action_high_w: {self.high_w} exceeds the engine's P_max ({pe_max_w:.0f} W)")
-        self.amap = ActionMap(self.low_w, self.high_w, float(cfg.p_on_min_w))
+        # equivalence: the env's action is the equivalence action a in [-1, 1] (hevems_cli.env.equivalence),
+        # always executed as asked; the "_w" requests below then hold a (the identity map, no off band)
+        self.equivalence = bool(equivalence)
+        if self.equivalence:
+            self.low_w, self.high_w, p_on_w = -1.0, 1.0, 0.0
+        else:
+            self.low_w = float(cfg.action_low_w)
+            self.high_w = float(cfg.action_high_w if cfg.action_high_w is not None else pe_max_w)
+            p_on_w = float(cfg.p_on_min_w)
+            if self.high_w > pe_max_w + 1e-6:
+                raise ValueError(f"agent.action_high_w: {self.high_w} exceeds the engine's P_max ({pe_max_w:.0f} W)")
+        self.amap = ActionMap(self.low_w, self.high_w, p_on_w)
         self.off_request_w = self.amap.off_request_w
-        self.actor = Actor(obs_dim, list(cfg.hidden), self.low_w, self.high_w, float(cfg.p_on_min_w))
+        self.actor = Actor(obs_dim, list(cfg.hidden), self.low_w, self.high_w, p_on_w)
         self.critic = Critic(obs_dim, list(cfg.hidden))
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
@@ -152,6 +159,8 @@ class DDPG:
     def stored_unit(self, request_w: np.ndarray, applied_w: np.ndarray) -> np.ndarray:
         """The applied action in unit form. A request the model applied as asked (a request <= 0 is
         'engine off' as asked) is stored as requested, so the off band keeps its spread."""
+        if self.equivalence:
+            return self.to_unit(request_w)
         as_asked = np.abs(applied_w - np.clip(request_w, 0.0, self.high_w)) <= 1e-6
         return self.to_unit(np.where(as_asked, request_w, applied_w))
 
@@ -159,6 +168,8 @@ class DDPG:
         """Where the projection moved a request: that request is stored too, with the same outcome,
         so the critic learns what asking for an infeasible power leads to (without it the critic
         extrapolates there and the actor is drawn to requests that are never executed)."""
+        if self.equivalence:
+            return np.zeros(len(request_w), bool)
         return np.abs(applied_w - np.clip(request_w, 0.0, self.high_w)) > 1e-6
 
     # ---------------------------------------------------------------- acting

@@ -26,7 +26,10 @@ class DDPGExpert(DDPG):
     cfg: DDPGExpertConfig
 
     def expert_request_w(self, expert_w: np.ndarray) -> np.ndarray:
-        """The expert's engine power as a request: engine off (0 W) is the off band's middle."""
+        """The expert's engine power as a request: engine off (0 W) is the off band's middle.
+        (Equivalence actions: the expert's action as it is.)"""
+        if self.equivalence:
+            return np.asarray(expert_w, float)
         return np.where(np.asarray(expert_w) <= 0.0, self.off_request_w, expert_w)
 
     def schedule(self, progress):

@@ -37,9 +37,12 @@ class QNetwork(nn.Module):
 class DQL:
     """Q-network, target network, optimiser and replay of one DQL agent."""
 
-    def __init__(self, cfg: DQLConfig, obs_dim: int, pe_max_w: float, num_envs: int):
+    def __init__(self, cfg: DQLConfig, obs_dim: int, pe_max_w: float, num_envs: int, equivalence: bool = False):
         self.cfg = cfg
-        if cfg.p_on_min_w > 0.0:
+        self.equivalence = bool(equivalence)
+        if self.equivalence:  # levels of the equivalence action a (hevems_cli.env.equivalence), not powers
+            self.levels_w = np.linspace(-1.0, 1.0, cfg.n_actions)
+        elif cfg.p_on_min_w > 0.0:
             self.levels_w = np.concatenate([[0.0], np.linspace(cfg.p_on_min_w, pe_max_w, cfg.n_actions - 1)])
         else:
             self.levels_w = np.linspace(0.0, pe_max_w, cfg.n_actions)

@@ -17,8 +17,10 @@ import numpy as np
 import torch
 
 from hevems_cli.env.core import ObsSpec, TrainingSet, observe_batch
+from hevems_cli.env.equivalence import engine_power_w as engine_power_of_equivalence
 from hevems_cli.errors import HevError
 from hevems_cli.io import atomic_write, write_json_atomic
+from hevems_cli.model.powertrain import new_split_buffer
 from hevems_cli.tracking import resolve_run
 
 POLICY_FORMAT = 1
@@ -32,12 +34,16 @@ def _exported(agent) -> tuple[torch.nn.Module, dict]:
     return agent.policy_network(), agent.policy_meta()
 
 
-def save_policy(policy_dir: Path, agent, agent_name: str, hidden: list[int], spec: ObsSpec, config: dict) -> Path:
+def save_policy(policy_dir: Path, agent, agent_name: str, hidden: list[int], spec: ObsSpec, config: dict,
+                action: dict | None = None) -> Path:
+    """`action`: `env.equivalence.action_meta` (None: the network's output is the engine power)."""
     policy_dir = Path(policy_dir)
     net, net_meta = _exported(agent)
     atomic_write(policy_dir / "actor.pt", lambda p: torch.save(net.state_dict(), p))
     meta = {"format": POLICY_FORMAT, "agent": agent_name, "hidden": list(hidden), "obs_dim": spec.dim,
             "observation": spec.to_dict(), **net_meta, "config": config}
+    if action is not None:
+        meta["action"] = action
     write_json_atomic(policy_dir / "policy.json", meta)
     return policy_dir
 
@@ -55,17 +61,26 @@ class Policy:
         self._codes = self.spec.codes
         self._cache: tuple[int, TrainingSet] | None = None
         self._obs = np.zeros((1, self.spec.dim))
+        self.action = meta.get("action")  # env.equivalence.action_meta, or None (power actions)
+        self._split = new_split_buffer()
         if self.kind == "actor":
             from hevems_cli.agents.ddpg import ActionMap
 
             self._amap = ActionMap(meta["action_low_w"], meta["action_high_w"], meta.get("p_on_min_w", 0.0))
 
     @classmethod
-    def from_agent(cls, agent, agent_name: str, hidden: list[int], spec: ObsSpec) -> Policy:
+    def from_agent(cls, agent, agent_name: str, hidden: list[int], spec: ObsSpec, action: dict | None = None) -> Policy:
         net, net_meta = agent.export()
         meta = {"agent": agent_name, "hidden": list(hidden), "obs_dim": spec.dim, "observation": spec.to_dict(),
                 **net_meta}
+        if action is not None:
+            meta["action"] = action
         return cls(net, meta, "in memory")
+
+    @property
+    def equivalence(self) -> bool:
+        """Whether the network's output is an equivalence action (hevems_cli.env.equivalence)."""
+        return self.action is not None
 
     def observation(self, steps, k: int, soc: float) -> np.ndarray:
         if self._cache is None or self._cache[0] != id(steps):
@@ -75,8 +90,9 @@ class Policy:
                       np.zeros(1, np.int64), np.array([k], np.int64), np.array([float(soc)]), self._obs)
         return self._obs[0].copy()
 
-    def engine_power_w(self, steps, k: int, soc: float) -> float:
-        """The requested engine power (W) at step k of `steps` with the battery at `soc`."""
+    def network_action(self, steps, k: int, soc: float) -> float:
+        """The network's action at step k of `steps` with the battery at `soc` (a request in W, or
+        the equivalence action)."""
         obs = torch.as_tensor(self.observation(steps, k, soc)[None], dtype=torch.float32)
         with torch.no_grad():
             out = self.net(obs)
@@ -84,9 +100,21 @@ class Policy:
             return float(self.meta["levels_w"][int(out.argmax(dim=-1)[0])])
         return float(self._amap.to_w(float(out.double().numpy()[0])))
 
-    def controller(self, steps):
-        """`policy(k, soc) -> W` for `hevems_cli.model.api.rollout`."""
-        return lambda k, soc: self.engine_power_w(steps, k, soc)
+    def engine_power_w(self, steps, k: int, soc: float, pt=None) -> float:
+        """The requested engine power (W) at step k of `steps` with the battery at `soc` (`pt`, the
+        powertrain, is needed by equivalence actions: the model's argmin picks the power)."""
+        a = self.network_action(steps, k, soc)
+        if not self.equivalence:
+            return a
+        if pt is None:
+            raise HevError(f"policy {self.source}: equivalence actions need the powertrain to give an engine power")
+        return engine_power_of_equivalence(pt, steps, k, soc, a, self.action, self._split)
+
+    def controller(self, steps, pt=None):
+        """`policy(k, soc) -> W` for `hevems_cli.model.api.rollout` (`pt`: see `engine_power_w`)."""
+        if self.equivalence and pt is None:
+            raise HevError(f"policy {self.source}: equivalence actions need the powertrain to give an engine power")
+        return lambda k, soc: self.engine_power_w(steps, k, soc, pt)
 
 
 def _build_net(meta: dict) -> torch.nn.Module:

@@ -13,13 +13,15 @@ from hevems_cli.errors import HevError
 AGENTS: dict[AgentName, type] = {AgentName.ddpg: DDPG, AgentName.ddpg_expert: DDPGExpert, AgentName.dql: DQL}
 
 
-def make_agent(agent_cfg: AgentConfig, obs_dim: int, pe_max_w: float, num_envs: int) -> Agent:
+def make_agent(agent_cfg: AgentConfig, obs_dim: int, pe_max_w: float, num_envs: int,
+               equivalence: bool = False) -> Agent:
+    """The agent; `equivalence`: its action is the env's equivalence action (hevems_cli.env.equivalence)."""
     name = AgentName(agent_cfg.name)
     if not isinstance(agent_cfg, AGENT_SCHEMAS[name]):
         raise HevError(f"agent.name: '{name.value}' needs a {AGENT_SCHEMAS[name].__name__}, "
                        f"got {type(agent_cfg).__name__}")
     try:
-        return AGENTS[name](agent_cfg, obs_dim, pe_max_w, num_envs)
+        return AGENTS[name](agent_cfg, obs_dim, pe_max_w, num_envs, equivalence)
     except ValueError as exc:  # the action map's bounds against the engine
         raise HevError(str(exc)) from exc
 

@@ -9,13 +9,15 @@ import numpy as np
 from hevems_cli.agents.data import TrainingData
 from hevems_cli.agents.policy import Policy
 from hevems_cli.env.core import VecEnv
+from hevems_cli.env.equivalence import wrap_action
 from hevems_cli.model.api import rollout, trajectory_figures
 
 
 def greedy_eval(agent, td: TrainingData, spec, cfg) -> list[dict]:
     """The actor alone, no noise, no expert, on every training cycle at once (the seed's reward)."""
     c = td.data.n_cycles
-    env = VecEnv(td.pt, td.data, spec, cfg.problem, c, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g)
+    env = wrap_action(VecEnv(td.pt, td.data, spec, cfg.problem, c, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g),
+                      cfg.env, td.pt)
     obs = env.reset(np.arange(c))
     fuel, reward = np.zeros(c), np.zeros(c)
     dead = np.zeros(c, bool)
@@ -58,7 +60,7 @@ def policy_rollouts(cfg, td: TrainingData, policy: Policy) -> tuple[list[dict], 
     p = cfg.problem
     rows, trajectories = [], {}
     for steps, ref in zip(td.data.steps, td.refs, strict=True):
-        traj = rollout(td.pt, steps, policy.controller(steps), p.soc_initial, p.soc_ref, p.delta)
+        traj = rollout(td.pt, steps, policy.controller(steps, td.pt), p.soc_initial, p.soc_ref, p.delta)
         fig = trajectory_figures(traj, steps.distance_m, cfg.vehicle.fuel_density_kgpl)
         trajectories[ref.name] = traj
         rows.append({"cycle": ref.name, "fuel_g": fig["fuel_g"], "soc_final": fig["soc_final"],

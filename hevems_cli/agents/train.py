@@ -31,6 +31,7 @@ from hevems_cli.agents.registry import make_agent
 from hevems_cli.agents.results import policy_rollouts, summarise
 from hevems_cli.configs.train import AgentName, TrainConfig
 from hevems_cli.env.core import ObsSpec, VecEnv, obs_spec, play_open_loop
+from hevems_cli.env.equivalence import action_meta, implied_actions, wrap_action
 from hevems_cli.env.shaping import shape
 from hevems_cli.errors import HevError
 
@@ -50,16 +51,28 @@ class TrainResult:
 
 def _env(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, num_envs: int):
     core = VecEnv(td.pt, td.data, spec, cfg.problem, num_envs, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g)
-    return shape(core, cfg.env, td.pt, td.refs, cfg.agent.gamma, cfg.problem.soc_ref)
+    return shape(wrap_action(core, cfg.env, td.pt), cfg.env, td.pt, td.refs, cfg.agent.gamma, cfg.problem.soc_ref)
 
 
-def expert_episodes(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, agent: DDPGExpert) -> list[dict]:
+def expert_actions(cfg: TrainConfig, td: TrainingData) -> np.ndarray | None:
+    """The expert's actions per step in the agent's action units: its engine powers, or for
+    equivalence actions the actions closest to them (`env.equivalence.implied_actions`)."""
+    meta = action_meta(cfg.env, td.pt)
+    if td.expert_w is None or meta is None:
+        return td.expert_w
+    d = td.data
+    return d.per_step([implied_actions(td.pt, st, td.expert_w[s:s + n], cfg.problem, meta)
+                       for st, s, n in zip(d.steps, d.start, d.length, strict=True)])
+
+
+def expert_episodes(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, agent: DDPGExpert,
+                    expert: np.ndarray) -> list[dict]:
     """One episode per training cycle that executes the expert's actions, with the training signal."""
     env = _env(cfg, td, spec, 1)
     episodes = []
     for c in range(td.data.n_cycles):
-        expert_w = td.expert_w[td.data.start[c]:td.data.start[c] + td.data.length[c]]
-        episodes.append(play_open_loop(env, c, agent.expert_request_w(expert_w)))
+        expert_c = expert[td.data.start[c]:td.data.start[c] + td.data.length[c]]
+        episodes.append(play_open_loop(env, c, agent.expert_request_w(expert_c)))
     return episodes
 
 
@@ -75,10 +88,11 @@ def new_session(cfg: TrainConfig, data: TrainingData | None = None) -> Session:
     spec = obs_spec(cfg.env, cfg.problem.soc_ref)
     num_envs = max(1, min(int(cfg.train.num_envs), int(cfg.train.episodes)))
     env = _env(cfg, td, spec, num_envs)
-    agent = make_agent(cfg.agent, spec.dim, td.pt.pe_max_w, num_envs)
+    agent = make_agent(cfg.agent, spec.dim, td.pt.pe_max_w, num_envs, action_meta(cfg.env, td.pt) is not None)
+    expert = expert_actions(cfg, td) if guided else None
     if guided and cfg.agent.expert_preload:
-        agent.preload(expert_episodes(cfg, td, spec, agent))
-    return Session(cfg, td, spec, env, agent, rng, td.expert_w if guided else None)
+        agent.preload(expert_episodes(cfg, td, spec, agent, expert))
+    return Session(cfg, td, spec, env, agent, rng, expert)
 
 
 def train(cfg: TrainConfig, callbacks: Sequence[Callback] = (), data: TrainingData | None = None,
@@ -91,7 +105,8 @@ def train(cfg: TrainConfig, callbacks: Sequence[Callback] = (), data: TrainingDa
         s.state = LoopState(**checkpoint["loop"])
         print(f"hev train: resuming {checkpoint['path']} at episode {s.state.episode}")
     stopped_early = train_loop(s, [GreedyEvaluation(), ProgressBar(), *callbacks])
-    policy = Policy.from_agent(s.agent, str(cfg.agent.name), list(cfg.agent.hidden), s.spec)
+    policy = Policy.from_agent(s.agent, str(cfg.agent.name), list(cfg.agent.hidden), s.spec,
+                               action_meta(cfg.env, s.td.pt))
     rows, trajectories = policy_rollouts(cfg, s.td, policy)
     summary = summarise(cfg, s.td, s.state, rows, stopped_early)
     return TrainResult(s.agent, s.spec, s.td, pd.DataFrame(s.state.curve), trajectories, summary, stopped_early)

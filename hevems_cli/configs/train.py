@@ -53,6 +53,14 @@ class Shaping(StrEnum):
     none = "none"
 
 
+class ActionKind(StrEnum):
+    """What the agent's action is (hevems_cli.env.equivalence): the engine power itself (the seed's),
+    or the equivalence factor, the price of charge from which the model picks the engine power."""
+
+    power = "power"
+    equivalence = "equivalence"
+
+
 class ShapingValue(StrEnum):
     engine = "engine"
     dp = "dp"
@@ -221,11 +229,21 @@ class EnvConfig:
     # docs/train.md, "Charge-sustaining agents"
     shaping_k_p_g: float = 4000.0  # g per unit SoC per unit SoC
     shaping_soc_offset: float = 0.01
+    # the action (docs/train.md, "The action"): power (the seed's: the requested engine power) or
+    # equivalence (a in [-1, 1] sets lambda = lambda_0 (1 + equivalence_span a), lambda_0 the
+    # vehicle's engine_g_per_soc; the model's ECMS argmin over a grid of equivalence_grid_w picks
+    # the engine power)
+    action: ActionKind = ActionKind.power
+    equivalence_span: float = 1.0
+    equivalence_grid_w: float = 250.0
 
     def __post_init__(self) -> None:
         _require(self.reward_scale_g > 0, f"env.reward_scale_g must be > 0, got {self.reward_scale_g}")
         _require(self.shaping_scale >= 0.0, f"env.shaping_scale must be >= 0, got {self.shaping_scale}")
         _require(self.shaping_k_p_g >= 0.0, f"env.shaping_k_p_g must be >= 0, got {self.shaping_k_p_g}")
+        _require(0.0 < self.equivalence_span <= 1.0,
+                 f"env.equivalence_span must lie in (0, 1], got {self.equivalence_span}")
+        _require(self.equivalence_grid_w > 0.0, f"env.equivalence_grid_w must be > 0, got {self.equivalence_grid_w}")
         _require(abs(self.shaping_soc_offset) < 0.2,
                  f"env.shaping_soc_offset must lie in (-0.2, 0.2), got {self.shaping_soc_offset}")
 

@@ -30,8 +30,10 @@ from hevems_cli.dp import fuel_vs_final_soc, tradeoff_slope
 from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import CycleSteps, prepare_steps
-from hevems_cli.model.equivalence import engine_g_per_soc
+from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc
 from hevems_cli.paths import CONF_DIR
+
+__all__ = ["ecms_engine_power", "ecms_lambda", "ecms_policy", "resolve_lambda0"]
 
 LAMBDA0_SOURCES = ("vehicle", "dp", "value")
 
@@ -45,37 +47,6 @@ def ecms_lambda(soc, lambda0, k_p, soc_ref, k_window, soc_low, soc_high):
     elif soc > soc_high:
         lam -= k_window * (soc - soc_high)
     return lam
-
-
-@njit(cache=True)
-def ecms_engine_power(pt, vbar, force, pd, dt, soc, lam, grid_step_w, hard_window, soc_low, soc_high, out):
-    """The grid engine power minimising fuel_g - lam * dSoC among those feasible at `soc`.
-
-    Ties go to the lower power. Braking and standstill (P_d <= 0): 0 (the model forces it).
-    -1.0 when no grid power is feasible (the rollout's projection then decides).
-    """
-    if pd <= 0.0:
-        return 0.0
-    n = int(math.floor(pt.pe_max_w / grid_step_w + 1e-9)) + 1
-    if n * grid_step_w < pt.pe_max_w + 0.5 * grid_step_w:
-        n += 1  # the engine maximum is always a candidate
-    lo = min(soc, soc_low)
-    hi = max(soc, soc_high)
-    best, best_j = -1.0, math.inf
-    kept, kept_j = -1.0, math.inf  # best among candidates that respect the hard window
-    for i in range(n):
-        pe = min(i * grid_step_w, pt.pe_max_w)
-        ok, nxt, fuel = K.step_outcome(pt, vbar, force, pd, dt, pe, soc, out)
-        if not ok:
-            continue
-        j = fuel - lam * (nxt - soc)
-        if j < best_j:
-            best, best_j = pe, j
-        if hard_window and lo <= nxt <= hi and j < kept_j:
-            kept, kept_j = pe, j
-    if hard_window and kept >= 0.0:
-        return kept
-    return best
 
 
 def dp_lambda0_g_per_soc(pt, cycle: Cycle, problem, dp_cfg, offsets) -> float:

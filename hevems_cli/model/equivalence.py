@@ -3,8 +3,12 @@ reward shaping, from vehicle data only (no DP, no training)."""
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
+import numpy as np
+from numba import njit
+
+from hevems_cli.model import powertrain as K
 from hevems_cli.model.powertrain import engine_operating_point
 
 
@@ -16,3 +20,34 @@ def engine_g_per_soc(pt) -> float:
     eta = 3.6e6 / (bsfc_gpkwh * pt.fuel_lhv_jpg)
     voc = float(np.mean(pt.bt_voc_v)) if pt.battery_table else pt.voc_v
     return float(pt.q_as * voc / (eta * pt.fuel_lhv_jpg))
+
+
+@njit(cache=True)
+def ecms_engine_power(pt, vbar, force, pd, dt, soc, lam, grid_step_w, hard_window, soc_low, soc_high, out):
+    """The grid engine power minimising fuel_g - lam * dSoC among those feasible at `soc`.
+
+    Ties go to the lower power. Braking and standstill (P_d <= 0): 0 (the model forces it).
+    -1.0 when no grid power is feasible (the rollout's projection then decides).
+    """
+    if pd <= 0.0:
+        return 0.0
+    n = int(math.floor(pt.pe_max_w / grid_step_w + 1e-9)) + 1
+    if n * grid_step_w < pt.pe_max_w + 0.5 * grid_step_w:
+        n += 1  # the engine maximum is always a candidate
+    lo = min(soc, soc_low)
+    hi = max(soc, soc_high)
+    best, best_j = -1.0, math.inf
+    kept, kept_j = -1.0, math.inf  # best among candidates that respect the hard window
+    for i in range(n):
+        pe = min(i * grid_step_w, pt.pe_max_w)
+        ok, nxt, fuel = K.step_outcome(pt, vbar, force, pd, dt, pe, soc, out)
+        if not ok:
+            continue
+        j = fuel - lam * (nxt - soc)
+        if j < best_j:
+            best, best_j = pe, j
+        if hard_window and lo <= nxt <= hi and j < kept_j:
+            kept, kept_j = pe, j
+    if hard_window and kept >= 0.0:
+        return kept
+    return best
