@@ -177,6 +177,10 @@ def eager_w(mod: nn.Module, x: np.ndarray) -> np.ndarray:
 
 def export_policy(policy, out_dir: Path, source: str = "", onnx: bool = True) -> dict:
     """Write every format, check each against the eager module on a probe set; the manifest."""
+    if policy.equivalence:
+        raise HevError(f"export: {source or policy.source}: the policy's action is the equivalence factor "
+                       "(env.action=equivalence); its engine power is the vehicle model's argmin, which an exported "
+                       "graph does not hold (train with env.action=power to export a network that outputs power)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     feats = list(policy.spec.features)

@@ -93,7 +93,7 @@ def _assert_env_greedy_equals_rollout(out_dir, traj):
 def _cfg(agent: AgentConfig, episodes: int) -> TrainConfig:
     return TrainConfig(
         vehicle=VEHICLE, problem=PROBLEM, tracking=TrackingConfig(enabled=False), seed=0, agent=agent,
-        env=EnvConfig(features=["soc", "time_frac"], shaping="none"),
+        env=EnvConfig(features=["soc", "time_frac"], shaping="none", action="power"),  # brute force over powers
         train=TrainLoopConfig(episodes=episodes, num_envs=8, eval_every=episodes, checkpoint_every=episodes,
                               plots=False, soc_correction="equivalence"),
     )
@@ -156,7 +156,8 @@ def test_ddpg_expert_with_full_epsilon_reproduces_the_dp_fuel(workdir):
 
     cfg = _compose(["experiment=smoke", "cycle=nycc", "agent=ddpg_expert", "expert=dp", "train.episodes=2",
                     "train.num_envs=2", "agent.expert_eps0=1.0", "agent.expert_eps_decay=false",
-                    "agent.expert_noise_std=0.0", "train.soc_initial_spread=0", "tracking.enabled=false"])
+                    "agent.expert_noise_std=0.0", "train.soc_initial_spread=0", "tracking.enabled=false",
+                    "env.action=power"])  # DP's powers executed as they are
     s = train(cfg, workdir / "run")
     dp = solve_cached(cfg.vehicle, Cycle.standard("nycc"), cfg.problem, cfg.dp, cfg.dp.cache_dir)
     import pandas as pd
@@ -184,7 +185,7 @@ def test_ddpg_expert_from_a_logged_engine_power_channel(workdir):
     cfg = _compose(["experiment=smoke", f"train.cycles=[{trip}]", "agent=ddpg_expert", "expert=logged",
                     "train.episodes=1", "train.num_envs=1", "agent.expert_eps0=1.0", "agent.expert_eps_decay=false",
                     "agent.expert_noise_std=0.0", "train.soc_initial_spread=0", "tracking.enabled=false",
-                    "train.plots=false"])
+                    "train.plots=false", "env.action=power"])
     train(cfg, workdir / "run")
     cycle = resolve_cycle(trip, "data/catalog")
     p = pd.read_parquet(cycle.source)["p_engine_w"].to_numpy()

@@ -130,3 +130,13 @@ def test_a_saved_equivalence_policy_needs_the_powertrain_and_decides_like_the_en
     engine, _, soc_n = _episode(pt, steps, lambda k, soc: mem.network_action(steps, k, soc))
     assert np.array_equal(traj["p_engine_w"].to_numpy(), engine)
     assert traj["soc_next"].iloc[-1] == soc_n
+
+
+def test_export_refuses_an_equivalence_policy_in_one_line(pt, tmp_path):
+    from hevems_cli import export as E
+
+    agent = DDPG(DDPGConfig(hidden=[8]), 4, pt.pe_max_w, 1, equivalence=True)
+    save_policy(tmp_path / "policy", agent, "ddpg", [8], obs_spec(ENV, PROBLEM.soc_ref), {}, action_meta(ENV, pt))
+    with pytest.raises(HevError, match="equivalence"):
+        E.export_policy(load_policy(tmp_path / "policy"), tmp_path / "out")
+    assert not (tmp_path / "out").exists()

@@ -13,6 +13,7 @@ agent:
 env:
   features: [speed, accel, soc]
   shaping: none
+  action: power  # the seed's action: the engine power itself
 train:
   episodes: 1000
   soc_initial_spread: 0.0

@@ -233,7 +233,7 @@ class EnvConfig:
     # equivalence (a in [-1, 1] sets lambda = lambda_0 (1 + equivalence_span a), lambda_0 the
     # vehicle's engine_g_per_soc; the model's ECMS argmin over a grid of equivalence_grid_w picks
     # the engine power)
-    action: ActionKind = ActionKind.power
+    action: ActionKind = ActionKind.equivalence
     equivalence_span: float = 1.0
     equivalence_grid_w: float = 250.0
 
