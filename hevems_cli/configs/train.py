@@ -209,7 +209,8 @@ AGENT_SCHEMAS: dict[AgentName, type[AgentConfig]] = {
 class EnvConfig:
     """Observation features and reward scaling (hevems_cli.env.core), and the training signal."""
 
-    features: list[str] = field(default_factory=lambda: ["speed", "accel", "soc", "p_demand"])
+    # the seed's state (Eq. 11); p_demand too generalised worse to unseen trips (docs/train.md, "The action")
+    features: list[str] = field(default_factory=lambda: ["speed", "accel", "soc"])
     speed_scale_mps: float = 20.0
     accel_scale_mps2: float = 1.5
     soc_scale: float = 0.05  # SoC feature: (SoC - SoC_ref) / soc_scale
@@ -222,13 +223,13 @@ class EnvConfig:
     # fuel-final-SoC curve of the cycle), "equivalence" (the 30 % constant of hevems_cli.metrics)
     shaping: Shaping = Shaping.feedback
     shaping_value: ShapingValue = ShapingValue.engine
-    shaping_scale: float = 0.95
+    shaping_scale: float = 1.0
     # shaping=feedback (default): the price of charge rises below the target as in adaptive ECMS,
     # lambda(SoC) = lambda + k_p (target - SoC), target = problem.soc_ref + shaping_soc_offset
     # (above SoC_ref, so the seed's delta term below SoC_ref is seldom paid); measured in
     # docs/train.md, "Charge-sustaining agents"
-    shaping_k_p_g: float = 4000.0  # g per unit SoC per unit SoC
-    shaping_soc_offset: float = 0.01
+    shaping_k_p_g: float = 2000.0  # g per unit SoC per unit SoC (A-ECMS's own gain, controller=ecms)
+    shaping_soc_offset: float = 0.005
     # the action (docs/train.md, "The action"): power (the seed's: the requested engine power) or
     # equivalence (a in [-1, 1] sets lambda = lambda_0 (1 + equivalence_span a), lambda_0 the
     # vehicle's engine_g_per_soc; the model's ECMS argmin over a grid of equivalence_grid_w picks
