@@ -118,7 +118,7 @@ def test_agents_store_equivalence_actions_as_asked():
 
 
 def test_a_saved_equivalence_policy_needs_the_powertrain_and_decides_like_the_env(pt, steps, tmp_path):
-    agent = DDPG(DDPGConfig(hidden=[8]), 4, pt.pe_max_w, 1, equivalence=True)
+    agent = DDPG(DDPGConfig(hidden=[8]), obs_spec(ENV, PROBLEM.soc_ref).dim, pt.pe_max_w, 1, equivalence=True)
     spec = obs_spec(ENV, PROBLEM.soc_ref)
     meta = action_meta(ENV, pt)
     save_policy(tmp_path / "policy", agent, "ddpg", [8], spec, {}, meta)
@@ -135,7 +135,7 @@ def test_a_saved_equivalence_policy_needs_the_powertrain_and_decides_like_the_en
 def test_export_refuses_an_equivalence_policy_in_one_line(pt, tmp_path):
     from hevems_cli import export as E
 
-    agent = DDPG(DDPGConfig(hidden=[8]), 4, pt.pe_max_w, 1, equivalence=True)
+    agent = DDPG(DDPGConfig(hidden=[8]), obs_spec(ENV, PROBLEM.soc_ref).dim, pt.pe_max_w, 1, equivalence=True)
     save_policy(tmp_path / "policy", agent, "ddpg", [8], obs_spec(ENV, PROBLEM.soc_ref), {}, action_meta(ENV, pt))
     with pytest.raises(HevError, match="equivalence"):
         E.export_policy(load_policy(tmp_path / "policy"), tmp_path / "out")
