@@ -246,13 +246,13 @@ def test_hev_train_cli_tracks_episodes_and_writes_a_loadable_policy(workdir):
     steps = prepare_steps(pt, Cycle.from_file(workdir / "short.csv"))
     for ref in (run_id, str(out)):
         policy = load_policy(ref)
-        traj = rollout(pt, steps, policy.controller(steps), 0.6, 0.6, 500.0)
+        traj = rollout(pt, steps, policy.controller(steps, pt), 0.6, 0.6, 500.0)
         assert float(traj["fuel_g"].sum()) == pytest.approx(summary["fuel_g"], rel=1e-12)
     meta = json.loads((out / "policy/policy.json").read_text())
     assert meta["agent"] == "ddpg_expert" and meta["observation"]["features"]
     # without the output dir's policy the artifact store serves it
     (out / "policy").rename(out / "policy.bak")
-    assert load_policy(run_id).engine_power_w(steps, 5, 0.6) == policy.engine_power_w(steps, 5, 0.6)
+    assert load_policy(run_id).engine_power_w(steps, 5, 0.6, pt) == policy.engine_power_w(steps, 5, 0.6, pt)
 
     # resume by run id, with a larger budget
     res = runner.invoke(app, ["train", "experiment=smoke", *short_cycle(workdir), "agent=ddpg_expert",
