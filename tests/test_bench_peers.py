@@ -52,3 +52,17 @@ def test_greedy_score_of_dp_actions_is_dp():
     score = peers.greedy_score(p, p.gym_env(), act)
     assert abs(score["gap_to_dp_pct"]) < 0.05
     assert abs(score["cost_vs_dp_pct"]) < 0.05
+
+
+def test_seed_summary_median_range_and_soc_count():
+    """Per method: median and range of the seeds' gaps, the seeds whose SoC ends inside the range."""
+    def row(method, seed, gap, soc_ok):
+        return {"method": method, "seed": seed, "gap_to_dp_pct": gap, "soc_final": 0.6 if soc_ok else 0.2,
+                "soc_in_range": soc_ok, "cost_vs_dp_pct": 10.0 * gap}
+    rows = [row("ours ddpg", 0, 26.0, True), row("SB3 DDPG", 0, 12.0, False), row("ours ddpg", 1, 22.0, True),
+            row("SB3 DDPG", 1, 12.0, False), row("ours ddpg", 2, 25.0, True), row("SB3 DDPG", 2, 9.0, True)]
+    ours, sb3 = peers.seed_summary(rows)
+    assert ours["method"] == "ours ddpg" and ours["seeds"] == [0, 1, 2]
+    assert (ours["median_gap_pct"], ours["min_gap_pct"], ours["max_gap_pct"]) == (25.0, 22.0, 26.0)
+    assert ours["soc_in_range"] == 3 and ours["median_cost_vs_dp_pct"] == 250.0
+    assert (sb3["median_gap_pct"], sb3["min_gap_pct"], sb3["soc_in_range"]) == (12.0, 9.0, 1)

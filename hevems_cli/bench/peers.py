@@ -18,6 +18,7 @@ SoC inside the correction's range. Ours evaluate once per round of `train.num_en
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
@@ -253,5 +254,62 @@ def main(json_path: str | None = None, quick: bool = False) -> dict:
     return result
 
 
+def seed_summary(rows: list[dict]) -> list[dict]:
+    """Per method: the seeds' gaps to DP (median and range), and how many end with the SoC inside
+    the correction's range (outside it the gap is an extrapolation: those seeds are counted apart)."""
+    out = []
+    for method in dict.fromkeys(r["method"] for r in rows):
+        rs = [r for r in rows if r["method"] == method]
+        gaps = np.array([r["gap_to_dp_pct"] for r in rs])
+        out.append({"method": method, "seeds": [r["seed"] for r in rs], "gap_to_dp_pct": gaps.tolist(),
+                    "soc_final": [r["soc_final"] for r in rs], "median_gap_pct": float(np.median(gaps)),
+                    "min_gap_pct": float(gaps.min()), "max_gap_pct": float(gaps.max()),
+                    "soc_in_range": int(sum(r["soc_in_range"] for r in rs)),
+                    "median_cost_vs_dp_pct": float(np.median([r["cost_vs_dp_pct"] for r in rs]))})
+    return out
+
+
+def print_seed_table(summary: list[dict]) -> None:
+    print("| method | % of DP per seed (final SoC) | median | range | SoC in range | Eq. 10 cost vs DP % (median) |\n"
+          "|---|---|---:|---:|---:|---:|")
+    for m in summary:
+        per = " / ".join(f"{g:.1f} ({s:.2f})" for g, s in zip(m["gap_to_dp_pct"], m["soc_final"], strict=True))
+        print(f"| {m['method']} | {per} | {m['median_gap_pct']:.1f} | {m['min_gap_pct']:.1f}-{m['max_gap_pct']:.1f} | "
+              f"{m['soc_in_range']}/{len(m['seeds'])} | {m['median_cost_vs_dp_pct']:.0f} |")
+
+
+def seeds_main(seeds: list[int], methods: list[str], episodes: int = 30, json_path: str | None = None) -> dict:
+    """The seed-settings comparison over several seeds (`python -m hevems_cli.bench.peers --seeds
+    0,1,2`): each of `methods` (ours: ddpg / ddpg_expert / dql; SB3: DDPG / TD3 / SAC / DQN) once per seed."""
+    if sb3 is None:
+        print(SB3_MISSING)
+        raise SystemExit(2)
+    os.environ["HEV_NO_PROGRESS"] = "1"
+    torch.set_num_threads(1)
+    print(f"machine: {cpu_name()}, torch {torch.__version__} (1 thread), stable-baselines3 {sb3.__version__}\n"
+          f"cycle {CYCLE}, {episodes} episodes each, seeds {seeds}, experiment=paper settings\n")
+    p = Problem.build(episodes)
+    rows = []
+    for m in methods:
+        for seed in seeds:
+            row = run_ours(p, m, episodes, seed) if m in OURS else run_peer(p, m, "seed", episodes, seed)
+            rows.append({**row, "seed": seed})
+    summary = seed_summary(rows)
+    print_seed_table(summary)
+    result = {"cycle": CYCLE, "episodes": episodes, "seeds": seeds, "rows": rows, "summary": summary}
+    if json_path:
+        write_json_atomic(Path(json_path), result)
+    return result
+
+
 if __name__ == "__main__":  # pragma: no cover
-    main(*(sys.argv[1:2] or [None]))
+    ap = argparse.ArgumentParser(description="hev bench peers; with --seeds: the seed-settings table over seeds")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--seeds", default=None, help="comma-separated seeds, e.g. 0,1,2")
+    ap.add_argument("--methods", default="ddpg,ddpg_expert,dql,DDPG,DQN")
+    ap.add_argument("--episodes", type=int, default=30)
+    a = ap.parse_args()
+    if a.seeds is None:
+        main(a.json)
+    else:
+        seeds_main([int(x) for x in a.seeds.split(",")], a.methods.split(","), a.episodes, a.json)
