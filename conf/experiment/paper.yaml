@@ -16,6 +16,9 @@ env:
   action: power  # the seed's action: the engine power itself
 train:
   episodes: 1000
+  # one env, as the seed runs it: 8 lock-step envs from the same SoC_0 fill the seed's replay of 2000
+  # with the last 250 s of the cycle 8 times over (docs/train.md, "The seed's settings": DQL probes)
+  num_envs: 1
   soc_initial_spread: 0.0
   eval_every: 10
   checkpoint_every: 100
