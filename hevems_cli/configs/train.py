@@ -229,7 +229,7 @@ class EnvConfig:
     # (above SoC_ref, so the seed's delta term below SoC_ref is seldom paid); measured in
     # docs/train.md, "Charge-sustaining agents"
     shaping_k_p_g: float = 2000.0  # g per unit SoC per unit SoC (A-ECMS's own gain, controller=ecms)
-    shaping_soc_offset: float = 0.005
+    shaping_soc_offset: float = 0.0075
     # the action (docs/train.md, "The action"): power (the seed's: the requested engine power) or
     # equivalence (a in [-1, 1] sets lambda = lambda_0 (1 + equivalence_span a), lambda_0 the
     # vehicle's engine_g_per_soc; the model's ECMS argmin over a grid of equivalence_grid_w picks
