@@ -152,11 +152,11 @@ def onnx_available() -> bool:
     return True
 
 
-def to_onnx(mod: nn.Module, n_features: int, path: Path) -> Path:
+def to_onnx(mod: nn.Module, n_features: int, path: Path, output_name: str = "engine_power_w") -> Path:
     x = torch.zeros(2, n_features)
     tmp = path.with_name(f".{path.name}.tmp.onnx")
     with _quiet():
-        torch.onnx.export(mod, (x,), str(tmp), input_names=["features"], output_names=["engine_power_w"],
+        torch.onnx.export(mod, (x,), str(tmp), input_names=["features"], output_names=[output_name],
                           dynamic_shapes=({0: torch.export.Dim("batch", min=1)},), verbose=False,
                           external_data=False)
     tmp.replace(path)
@@ -175,12 +175,23 @@ def eager_w(mod: nn.Module, x: np.ndarray) -> np.ndarray:
         return mod(torch.as_tensor(x, dtype=torch.float32)).double().numpy()
 
 
+def _output(policy) -> dict:
+    """The exported graph's output: the engine power, or (env.action=equivalence) the equivalence
+    action, whose engine power the vehicle's controller computes with the model (not in the graph)."""
+    if not policy.equivalence:
+        return {"name": "engine_power_w", "shape": ["batch"], "unit": "W",
+                "meaning": "requested engine power; <= 0 is engine off; project to feasibility in the vehicle"}
+    a = policy.action
+    return {"name": "equivalence_action", "shape": ["batch"], "unit": "1",
+            "meaning": "a in [-1, 1]: lambda = lambda0_g_per_soc * (1 + span * a) g of fuel per unit SoC; the engine "
+                       "power is the grid power (grid_step_w) minimising fuel_g - lambda * dSoC among those feasible "
+                       "at the actual SoC (hevems_cli.model.equivalence.ecms_engine_power): the vehicle model is "
+                       "needed at run time and is not in this graph",
+            "lambda0_g_per_soc": a["lambda0_g_per_soc"], "span": a["span"], "grid_step_w": a["grid_step_w"]}
+
+
 def export_policy(policy, out_dir: Path, source: str = "", onnx: bool = True) -> dict:
     """Write every format, check each against the eager module on a probe set; the manifest."""
-    if policy.equivalence:
-        raise HevError(f"export: {source or policy.source}: the policy's action is the equivalence factor "
-                       "(env.action=equivalence); its engine power is the vehicle model's argmin, which an exported "
-                       "graph does not hold (train with env.action=power to export a network that outputs power)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     feats = list(policy.spec.features)
@@ -192,14 +203,17 @@ def export_policy(policy, out_dir: Path, source: str = "", onnx: bool = True) ->
     with torch.no_grad():
         pol = policy.net.engine_power_w(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
     files: dict[str, dict] = {}
+    output = _output(policy)
+    # the agreement tolerance in the output's own unit (W, or the dimensionless equivalence action)
+    atol = AGREE_ATOL_W if output["unit"] == "W" else AGREE_ATOL_W / 57000.0
 
     def check(name: str, path: Path, y: np.ndarray) -> None:
         diff = float(np.max(np.abs(y - ref)))
         files[name] = {"file": path.name, "sha256": sha256_file(path), "max_abs_diff_w": diff}
         if policy.kind == "q":  # a level index may flip only where two Q values tie within float error
-            ok = np.mean(np.abs(y - ref) > AGREE_ATOL_W) <= 0.002
+            ok = np.mean(np.abs(y - ref) > atol) <= 0.002
         else:
-            ok = diff <= AGREE_ATOL_W
+            ok = diff <= atol
         if not ok:
             raise HevError(f"export: {name} disagrees with the eager policy by up to {diff:.3g} W")
 
@@ -208,7 +222,7 @@ def export_policy(policy, out_dir: Path, source: str = "", onnx: bool = True) ->
     pt2 = to_export_program(mod, len(feats), out_dir / "policy.pt2")
     check("torch_export", pt2, eager_w(load_export_program(pt2), x))
     if onnx and onnx_available():
-        ox = to_onnx(mod, len(feats), out_dir / "policy.onnx")
+        ox = to_onnx(mod, len(feats), out_dir / "policy.onnx", output["name"])
         check("onnx", ox, onnx_reference_run(ox, x).astype(np.float64))
     manifest = {
         "source": source or policy.source,
@@ -218,8 +232,7 @@ def export_policy(policy, out_dir: Path, source: str = "", onnx: bool = True) ->
                   "features": feats, "units": [FEATURE_UNITS.get(f, "?") for f in feats],
                   "normalisation": "(raw - centre) / scale, inside the graph",
                   "centre": [float(c) for c in policy.spec.centre], "scale": [float(s) for s in policy.spec.scale]},
-        "output": {"name": "engine_power_w", "shape": ["batch"], "unit": "W",
-                   "meaning": "requested engine power; <= 0 is engine off; project to feasibility in the vehicle"},
+        "output": output,
         "eager_vs_module_max_abs_diff_w": float(np.max(np.abs(pol - ref))),
         "probe_rows": int(len(x)),
         "files": files,
@@ -239,10 +252,13 @@ def main(run_id: str, out: str | None = None) -> None:
     except HevError as exc:
         print(f"hev export: error: {exc}", file=sys.stderr)
         raise SystemExit(2) from exc
+    out, unit = m["output"]["name"], m["output"]["unit"]
     print(f"hev export: {m['agent']} ({m['kind']}) from {run_id}: inputs {', '.join(m['input']['features'])} "
-          f"[{', '.join(m['input']['units'])}] -> engine_power_w [W]")
+          f"[{', '.join(m['input']['units'])}] -> {out} [{unit}]")
+    if unit != "W":
+        print("  the output is the equivalence action: its engine power needs the vehicle model (export.json, output)")
     for name, f in m["files"].items():
-        print(f"  {name:<12} {out_dir / f['file']}  max |exported - eager| = {f['max_abs_diff_w']:.2e} W")
+        print(f"  {name:<12} {out_dir / f['file']}  max |exported - eager| = {f['max_abs_diff_w']:.2e} {unit}")
     if "onnx" not in m["files"]:
         print("  onnx         skipped: install the export extra (onnx, onnxscript) for ONNX")
     print(f"hev export: wrote {out_dir / 'export.json'}")

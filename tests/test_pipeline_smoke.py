@@ -80,7 +80,8 @@ def test_whole_pipeline_on_short_cycles(workdir):
                         cwd=workdir, env=env, timeout=300)
     assert ex.returncode == 0, ex.stderr
     manifest = json.loads((workdir / "exp" / "export.json").read_text())
-    assert manifest["output"]["unit"] == "W" and "torchscript" in manifest["files"]
+    # the default agents choose the equivalence action (env.action=equivalence): that is the graph's output
+    assert manifest["output"]["name"] == "equivalence_action" and "torchscript" in manifest["files"]
     # `hev report run_id=...` rebuilds the same report from the store
     rep = subprocess.run([*hev, "report", f"run_id={s['mlflow_run_id']}", f"out={workdir / 'rep'}"],
                          capture_output=True, text=True, cwd=workdir, env=env, timeout=300)
