@@ -24,11 +24,16 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import hydra
-from hydra import compose, initialize_config_dir
+from hydra import compose, initialize_config_dir, version
+from hydra._internal.callbacks import Callbacks
+from hydra._internal.hydra import Hydra
+from hydra._internal.utils import create_config_search_path, run_and_report
+from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.utils import run_job
 from hydra.experimental.callback import Callback
-from hydra.types import RunMode
+from hydra.types import HydraContext, RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from hevems_cli import interrupts, tracking
@@ -85,8 +90,9 @@ def _error_text(exc: BaseException) -> str:
 class StageTask:
     """The Hydra task function of one stage (a picklable object, for the joblib launcher)."""
 
-    def __init__(self, stage: str):
+    def __init__(self, stage: str, typed=None):
         self.stage = stage
+        self.typed = typed  # the typed config `run_single` made already (None: type the job's cfg)
 
     def __call__(self, cfg: DictConfig):
         hc = HydraConfig.get()
@@ -111,7 +117,7 @@ class StageTask:
         return summary
 
     def _run(self, cfg: DictConfig, out_dir: Path, sweep_dir: Path | None) -> dict:
-        typed = OmegaConf.to_object(cfg)
+        typed = self.typed if self.typed is not None else OmegaConf.to_object(cfg)
         module = importlib.import_module(f"pipelines.{self.stage}")
         t0 = time.perf_counter()
         with tracking.stage_run(self.stage, cfg, out_dir, sweep_dir) as run:
@@ -229,8 +235,14 @@ def validate_overrides(stage: str, overrides: list[str], multirun: bool = False)
     """Compose and type the config once, so a typo fails in one line naming the key; check the
     output folders. Config errors and `HevError`s (the schemas' range checks) exit 2. Returns the
     typed config."""
+    return _checked(stage, lambda: _compose(stage, overrides), multirun)[1]
+
+
+def _checked(stage: str, composer, multirun: bool):
+    """(composed cfg with its hydra node, typed config without it) from `composer()`, the output
+    folders checked; a config error or a `HevError` is one line and exit 2."""
     try:
-        cfg = _compose(stage, overrides)
+        cfg = composer()
         with open_dict(cfg):
             hydra_node = cfg.pop("hydra")
         typed = OmegaConf.to_object(cfg)
@@ -244,7 +256,7 @@ def validate_overrides(stage: str, overrides: list[str], multirun: bool = False)
         _check_paths(cfg, multirun)
     except HevError as exc:
         _fail(stage, str(exc))
-    return typed
+    return cfg, typed
 
 
 def check_tracking(stage: str, typed) -> None:
@@ -300,9 +312,12 @@ def _flags(args: list[str]) -> set[str]:
 
 
 def run_hydra(stage: str, args: list[str]) -> None:
-    """Hand `args` (Hydra override grammar) to `@hydra.main` of `stage`."""
+    """Hand `args` (Hydra override grammar) to `@hydra.main` of `stage`; a plain single run (no
+    flags) goes through `run_single` instead, which composes the config once."""
     flags = _flags(args)
     multirun = bool(flags & MULTIRUN_FLAGS)
+    if not flags and run_single(stage, args):
+        return
     if not flags & FLAGS_FOR_HYDRA:
         overrides = [a for a in args if not a.startswith("-")]
         try:
@@ -320,6 +335,38 @@ def run_hydra(stage: str, args: list[str]) -> None:
     _run_sweep(stage, main)
     if SweepOutcome.failed and SweepOutcome.failed[0]:
         sys.exit(EXIT_SWEEP_FAILED)
+
+
+def run_single(stage: str, overrides: list[str]) -> bool:
+    """One job, the config composed ONCE (what `Hydra.run` does, without `@hydra.main`'s run-mode
+    probe and our separate check composition: each costs ~0.1 s of a 1.5 s `hev dp`). False, with
+    nothing run, when an override sets `hydra.mode`: the caller then goes through `@hydra.main`."""
+    if any(o.lstrip("+~").startswith("hydra.mode") for o in overrides):
+        return False
+    version.setbase("1.3")
+    app = Hydra.create_main_hydra2(task_name=stage, config_search_path=create_config_search_path(str(CONF_DIR)))
+    try:
+        # hydra.mode=RUN: what `@hydra.main` adds to a single run's overrides (.hydra/overrides.yaml)
+        cfg, typed = _checked(stage, lambda: app.compose_config(stage, [*overrides, "hydra.mode=RUN"],
+                                                                run_mode=RunMode.RUN, with_log_configuration=True),
+                              False)
+        check_tracking(stage, typed)
+        sys.argv = [f"hev {stage}", *overrides]
+        run_and_report(lambda: _run_job(app, cfg, StageTask(stage, typed)))
+        return True
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def _run_job(app: Hydra, cfg: DictConfig, task: StageTask):
+    """`Hydra.run` after its composition: the run callbacks around `run_job`."""
+    callbacks = Callbacks(cfg)
+    callbacks.on_run_start(config=cfg, config_name=task.stage)
+    ret = run_job(hydra_context=HydraContext(config_loader=app.config_loader, callbacks=callbacks),
+                  task_function=task, config=cfg, job_dir_key="hydra.run.dir", job_subdir_key=None,
+                  configure_logging=True)
+    callbacks.on_run_end(config=cfg, config_name=task.stage, job_return=ret)
+    return ret.return_value  # raises the job's exception, as Hydra.run does
 
 
 def _child_pids() -> list[int]:
