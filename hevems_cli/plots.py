@@ -1,4 +1,7 @@
-"""Figures people look at (PNG): SoC trajectories and the engine/battery power split."""
+"""Figures people look at (PNG): SoC trajectories and the engine/battery power split.
+
+`render_deferred` draws the figures a background-tracked stage left to its recorder
+(`JournalRun.defer_figure`): the stage itself then never imports matplotlib (0.45 s)."""
 
 from __future__ import annotations
 
@@ -50,3 +53,19 @@ def plot_power_split(trajectories: dict[str, pd.DataFrame], path: Path, title: s
         ax.legend(loc="upper right", fontsize=8)
     axes[0].set_title(title or "Power split between engine and battery")
     return _save(fig, path)
+
+
+FIGURES = {"soc": plot_soc, "power_split": plot_power_split}  # what a journal may defer, by name
+
+
+def render_deferred(figures: list[dict]) -> list[str]:
+    """Draw each deferred figure {'plot', 'data' (a trajectory parquet), 'label', 'path', 'title'};
+    returns one line per figure that could not be drawn (its data gone or damaged)."""
+    problems = []
+    for spec in figures:
+        try:
+            trajectory = pd.read_parquet(spec["data"])
+            FIGURES[spec["plot"]]({spec["label"]: trajectory}, Path(spec["path"]), spec["title"])
+        except (OSError, ValueError, KeyError) as exc:
+            problems.append(f"{spec.get('path')}: not drawn ({type(exc).__name__}: {exc})")
+    return problems

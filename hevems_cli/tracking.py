@@ -15,7 +15,8 @@
   file fails in seconds, in one line, instead of MLflow's minutes of retries and a traceback.
 - `tracking.mode=background` (a single run): the stage logs into a `JournalRun` (no mlflow import),
   writes `tracking_journal.json` in its folder and a detached recorder (`hevems_cli.recorder`)
-  logs it to MLflow after the stage; `hev runs --repair` records any journal a dead recorder left
+  logs it to MLflow after the stage, drawing first the figures the stage deferred to it
+  (`JournalRun.defer_figure`); `hev runs --repair` records any journal a dead recorder left
   (docs/ARCHITECTURE.md, "Tracking").
 """
 
@@ -298,6 +299,9 @@ class StageRun:
     def active(self) -> bool:
         return self.run_id is not None
 
+    # a stage draws its figures itself unless its run can leave them to a recorder (JournalRun)
+    defers_figures = False
+
     def _call(self, method: str, *args, **kwargs):
         try:
             return getattr(self.client, method)(*args, **kwargs)
@@ -542,7 +546,18 @@ class JournalRun(StageRun):
 
     def __init__(self, header: dict, out_dir: Path):
         super().__init__(None, None, header["experiment"], header["store"], Path(out_dir))
-        self.journal = {**header, "params": {}, "metrics": [], "tags": {}, "artifacts": []}
+        self.journal = {**header, "params": {}, "metrics": [], "tags": {}, "artifacts": [], "figures": []}
+
+    defers_figures = True
+
+    def defer_figure(self, plot: str, data: Path, path: Path, title: str, label: str,
+                     artifact_path: str | None = None) -> None:
+        """`plots.FIGURES[plot]` of the trajectory parquet `data`, drawn to `path` by the recorder
+        before it logs the artifacts (so the stage never imports matplotlib)."""
+        png = str(Path(path).resolve())
+        self.journal["figures"].append({"plot": plot, "data": str(Path(data).resolve()), "label": label,
+                                        "path": png, "title": title})
+        self.journal["artifacts"].append(["file", png, artifact_path])
 
     @property
     def active(self) -> bool:
@@ -695,6 +710,7 @@ def _replay(journal: Path, j: dict) -> dict:
     sr.log_params(j["params"])
     _log_metric_rows(sr, j["metrics"])
     sr.set_tags(j["tags"])
+    _render_figures(j.get("figures") or [])
     _fill_run_id(journal.parent / "summary.json", run_id)
     for kind, path, artifact_path in j["artifacts"]:
         (sr.log_artifacts if kind == "dir" else sr.log_artifact)(Path(path), artifact_path)
@@ -712,11 +728,25 @@ def _log_metric_rows(sr: StageRun, rows: list) -> None:
         sr._call("log_batch", sr.run_id, metrics=items[i:i + 500])
 
 
+def _render_figures(figures: list[dict]) -> None:
+    """The figures the stage deferred, drawn before the artifacts are logged; one that cannot be
+    drawn is a warning in the recorder's log, not a lost run."""
+    if not figures:
+        return
+    # matplotlib costs 0.45 s to import (python -X importtime): only a recorder with figures pays
+    from hevems_cli.plots import render_deferred
+
+    for problem in render_deferred(figures):
+        log.warning("%s", problem)
+
+
 def _fill_run_id(summary: Path, run_id: str) -> None:
-    """The stage wrote `mlflow_run_id: null`; the run exists now."""
+    """The stage wrote `mlflow_run_id: null` (and `figures_pending` when it left its figures to
+    the recorder); the run exists now, its figures are drawn."""
     if summary.is_file():
         data = json.loads(summary.read_text())
         data["mlflow_run_id"] = run_id
+        data.pop("figures_pending", None)
         write_json_atomic(summary, data)
 
 

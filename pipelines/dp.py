@@ -8,12 +8,31 @@ from pathlib import Path
 from hevems_cli.configs.dp import DPConfig
 from hevems_cli.cycles import load_cycle
 from hevems_cli.dp import fuel_vs_final_soc, solve, solve_cached, tradeoff_slope
-from hevems_cli.dp.plots import plot_tradeoff
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain, model_hash
-from hevems_cli.plots import plot_power_split, plot_soc
 from hevems_cli.tracking import StageRun
+
+# Figures: matplotlib costs 0.45 s to import (python -X importtime) in a ~1.5 s `hev dp`, so the
+# plotting modules are imported where a figure is drawn in this process, and a background-tracked
+# run (JournalRun) leaves soc.png / power_split.png to its recorder instead.
+PENDING_NOTE = "drawn by the tracking recorder after the command returns (tracking.wait_recorded)"
+
+
+def _figures(run: StageRun, trajectory, trajectory_path: Path, out_dir: Path, name: str) -> list[str]:
+    """soc.png and power_split.png of the DP trajectory, logged under plots/; returns the names of
+    those left to the recorder."""
+    figures = [("soc", out_dir / "soc.png", f"DP SoC on {name}"),
+               ("power_split", out_dir / "power_split.png", f"DP power split on {name}")]
+    if run.defers_figures:
+        for plot, png, title in figures:
+            run.defer_figure(plot, trajectory_path, png, title, "DP", "plots")
+        return [png.name for _, png, _ in figures]
+    from hevems_cli.plots import FIGURES  # matplotlib: see above
+
+    for plot, png, title in figures:
+        run.log_artifact(FIGURES[plot]({"DP": trajectory}, png, title), "plots")
+    return []
 
 
 def _tradeoff(cfg: DPConfig, pt, steps, out_dir: Path, run: StageRun, name: str) -> dict:
@@ -24,6 +43,8 @@ def _tradeoff(cfg: DPConfig, pt, steps, out_dir: Path, run: StageRun, name: str)
     csv = atomic_write(out_dir / "tradeoff.csv", lambda tmp: df.to_csv(tmp, index=False))
     run.log_artifact(csv)
     if cfg.dp.plots:
+        from hevems_cli.dp.plots import plot_tradeoff  # matplotlib: see above (dp.tradeoff is off by default)
+
         run.log_artifact(plot_tradeoff(df, slope, out_dir / "tradeoff.png", f"DP fuel vs final SoC on {name}"),
                          "plots")
     print(f"{name}: fuel vs final SoC slope {slope:.1f} g per unit SoC "
@@ -49,12 +70,10 @@ def run(cfg: DPConfig, out_dir: Path, run: StageRun) -> dict:
     run.input_hash("model", meta["model_hash"])
     run.set_tags({"dp.cache_key": res.cache_key or "", "dp.cache_hit": res.cache_hit})
     run.log_artifact(path)
-    if cfg.dp.plots:
-        for fig in (plot_soc({"DP": res.trajectory}, out_dir / "soc.png", f"DP SoC on {cycle.name}"),
-                    plot_power_split({"DP": res.trajectory}, out_dir / "power_split.png",
-                                     f"DP power split on {cycle.name}")):
-            run.log_artifact(fig, "plots")
+    pending = _figures(run, res.trajectory, path, out_dir, cycle.name) if cfg.dp.plots else []
     summary = {"cycle": cycle.name, "vehicle": cfg.vehicle.name, **res.summary()}
+    if pending:
+        summary["figures_pending"] = f"{', '.join(pending)}: {PENDING_NOTE}"
     if res.forward_fallbacks:
         print(f"{cycle.name}: warning: {res.forward_fallbacks} forward step(s) found no finite cost-to-go "
               "at the actual SoC (see docs/dp.md); refine dp.soc_step")

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from hydra._internal.hydra import Hydra
 from typer.testing import CliRunner
 
 from hevems_cli import tracking
@@ -142,3 +143,74 @@ def test_the_dp_progress_bar_honours_hev_no_progress(workdir, no_progress):
                          env={**base, "PYTHONPATH": os.pathsep.join(sys.path), **env}, timeout=300)
     assert res.returncode == 0, res.stderr
     assert ("DP backward" in res.stderr) is not no_progress
+
+
+PLOTS = ["dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.cache=false"]  # COARSE with the figures on
+FIGURES = {"plots/soc.png", "plots/power_split.png"}
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_background_stage_leaves_its_figures_to_the_recorder(workdir):
+    """The stage never imports matplotlib; the recorder draws the figures before it logs the
+    artifacts, so the run gets the artifacts a sync run of the same config gets."""
+    sync = _hev(workdir, "dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={workdir / 'sync'}", "tracking.mode=sync")
+    assert sync.returncode == 0, sync.stderr
+    bg = subprocess.run([sys.executable, "-X", "importtime", "-m", "hevems_cli.cli", "dp", *_cycle(workdir), *PLOTS,
+                         f"hydra.run.dir={workdir / 'bg'}"], cwd=workdir, capture_output=True, text=True, timeout=300,
+                        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert bg.returncode == 0, bg.stderr
+    imported = [ln.rsplit("|", 1)[-1].strip() for ln in bg.stderr.splitlines() if ln.startswith("import time:")]
+    assert "pandas" in imported  # the importtime listing is there ...
+    assert not [m for m in imported if m.split(".")[0] == "matplotlib"]  # ... without matplotlib
+    bg_id = tracking.wait_recorded(workdir / "bg")
+    mc = tracking.client()
+    sync_id = json.loads((workdir / "sync" / "summary.json").read_text())["mlflow_run_id"]
+    assert FIGURES <= _artifacts(mc, sync_id)
+    assert _artifacts(mc, bg_id) == _artifacts(mc, sync_id)
+    for name in ("soc.png", "power_split.png"):
+        assert (workdir / "bg" / name).read_bytes()[:8] == PNG_MAGIC
+    summary = json.loads((workdir / "bg" / "summary.json").read_text())
+    assert "figures_pending" not in summary and summary["mlflow_run_id"] == bg_id
+
+
+def test_figures_a_dead_recorder_left_are_drawn_by_repair(workdir, monkeypatch):
+    def no_recorder(journal):
+        raise OSError("no recorder in this test")
+
+    monkeypatch.setattr(tracking, "spawn_recorder", no_recorder)
+    res = CliRunner().invoke(app, ["dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={workdir / 'bg'}"])
+    assert res.exit_code == 0, res.output
+    out = workdir / "bg"
+    assert not (out / "soc.png").exists() and not (out / "power_split.png").exists()
+    assert "soc.png, power_split.png" in json.loads((out / "summary.json").read_text())["figures_pending"]
+    res = _hev(workdir, "runs", "--repair")
+    assert res.returncode == 0, res.stderr
+    (run,) = _runs_of(tracking.client(), out)
+    assert FIGURES <= _artifacts(tracking.client(), run.info.run_id)
+    assert (out / "soc.png").read_bytes()[:8] == PNG_MAGIC
+    assert "figures_pending" not in json.loads((out / "summary.json").read_text())
+
+
+def test_untracked_and_sync_stages_draw_their_figures_themselves(workdir):
+    for mode in ("tracking.enabled=false", "tracking.mode=sync"):
+        out = workdir / mode.split("=")[0]
+        res = _hev(workdir, "dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={out}", mode)
+        assert res.returncode == 0, res.stderr
+        assert (out / "soc.png").read_bytes()[:8] == PNG_MAGIC and (out / "power_split.png").is_file()
+        assert "figures_pending" not in json.loads((out / "summary.json").read_text())
+
+
+def test_a_single_run_composes_its_config_once(workdir, monkeypatch):
+    calls = []
+    compose_config = Hydra.compose_config
+
+    def counted(self, *args, **kwargs):
+        calls.append(kwargs.get("run_mode"))
+        return compose_config(self, *args, **kwargs)
+
+    monkeypatch.setattr(Hydra, "compose_config", counted)
+    res = CliRunner().invoke(app, ["dp", *_cycle(workdir), *COARSE, "tracking.enabled=false",
+                                   f"hydra.run.dir={workdir / 'run'}"])
+    assert res.exit_code == 0, res.output
+    assert len(calls) == 1
+    assert json.loads((workdir / "run" / "summary.json").read_text())["fuel_g"] > 0
