@@ -5,7 +5,7 @@ TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench reproduce clean wheel docs docs-check
+.PHONY: install demo test lint bench reproduce reproduce-quick clean wheel docs docs-check
 
 $(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,6 +19,17 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/hev demo
+
+# the seed's experiments end to end (about 100 min on 2 cores; prints its plan and estimate first):
+# outputs/reproduce/{results.md,results.json,figures/}, docs/results.md, everything logged to
+# outputs/reproduce/reproduce.log. Re-run after a kill to resume. In the background:
+#   nohup make reproduce > /dev/null 2>&1 &   then   tail -f outputs/reproduce/reproduce.log
+reproduce: $(STAMP)
+	$(BIN)/hev experiment reproduce
+
+# the same pipeline with a tiny budget (< 10 min): outputs/reproduce-quick/
+reproduce-quick: $(STAMP)
+	$(BIN)/hev experiment reproduce --quick
 
 # dist/hevems-<version>-py3-none-any.whl: the package with conf/ and data/ inside (no dependencies);
 # a fresh build/ so that files deleted from the tree do not linger in the wheel

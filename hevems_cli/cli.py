@@ -200,6 +200,22 @@ def demo(ctx: typer.Context) -> None:
     raise typer.Exit(demo_stage.main(list(ctx.args)))
 
 
+experiment_app = typer.Typer(help="Whole experiments made of stage calls (`hev experiment reproduce --help`).",
+                             no_args_is_help=True)
+app.add_typer(experiment_app, name="experiment")
+
+
+@experiment_app.command("reproduce", context_settings=HYDRA_ARGS,
+                        help="The seed's experiments end to end (make reproduce): DP, the three agents at our "
+                             "and the seed's budgets over seeds, evaluations, multi-trip, ablations, sensitivity, "
+                             "peers; results.md/json and figures. Resumes when re-run. "
+                             "`hev experiment reproduce --help` for its options.")
+def experiment_reproduce(ctx: typer.Context) -> None:
+    from pipelines import reproduce as reproduce_stage  # lazy: see the module docstring
+
+    raise typer.Exit(reproduce_stage.main(list(ctx.args)))
+
+
 @app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")
 def report(ctx: typer.Context) -> None:
     from pipelines import report as report_stage  # lazy: see the module docstring

@@ -1,0 +1,75 @@
+# hev experiment reproduce [--quick | --profile NAME] [--out DIR] [KEY=VALUE ...]
+# The seed's experiments end to end (issue 11). This file holds every key with the full profile's
+# values; conf/reproduce/NAME.yaml overrides them (quick: a tiny budget for CI and a first look).
+# Each part is a `hev` stage call (Hydra multiruns over agents x seeds); a job whose summary.json and
+# step.json (the hash of its arguments) exist is skipped when the command is run again.
+name: full
+out: outputs/reproduce
+train_cycle: cycle1
+dp_cycles: [udds, cycle1]
+# the first is the unseen cycle of Table 3 (cycle2); udds carries Fig. 4/5
+eval_cycles: [cycle2, udds, hwfet, us06, wltc_class3b]
+agents: [ddpg_expert, ddpg, dql]
+seeds: [0, 1, 2]
+launcher: joblib  # hydra/launcher of every multirun (joblib: one job per core)
+jobs_parallel: 2  # how many jobs of a multirun run at once (for the estimate only)
+# overrides appended to every call of one stage (quick: coarse DP grids)
+stage_overrides:
+  dp: []
+  train: []
+  eval: []
+# training budgets: our defaults (experiment=demo) and the seed's (experiment=paper, 1000 episodes:
+# cut to fit 100 minutes on 2 cores, see `cut`)
+budgets:
+  demo:
+    overrides: [experiment=demo]
+    episodes: 48
+    seeds: [0, 1, 2]
+  paper:
+    overrides: [experiment=paper, train.episodes=250]
+    episodes: 250
+    seeds: [0, 1, 2]
+    cut: "experiment=paper trains 250 of the seed's 1000 episodes (3 seeds x 3 agents x 1000 episodes
+      is ~4.5 h of one core per 1000 episodes of all three agents, ~135 min on 2 cores; 250 keeps 3 seeds)"
+ablations:
+  enabled: true
+  agent: ddpg_expert
+  budget: demo
+  seeds: [0, 1, 2]
+  variants: [no_eps, no_noise, no_preload, no_bc]  # conf/ablation/NAME.yaml
+sensitivity:
+  enabled: true
+  agents: [ddpg_expert, dql]
+  budget: demo
+  seeds: [0]
+  variants: [voc150, soc_ref07, mass_p10, mass_m10]  # conf/sensitivity/NAME.yaml
+  eval_cycle: cycle2
+multi_trip:
+  enabled: true
+  experiment: multitrip  # conf/experiment/multitrip.yaml: train.cycles = the split's training trips
+  split: leave_vehicles_out  # conf/split/NAME.yaml: lists train and held_out (other households)
+  episodes: 112  # the experiment's budget (for the estimate): 4 passes over 28 trips
+  agents: [ddpg_expert, dql]
+  seeds: [0, 1, 2]
+  overrides: []
+  max_heldout: 0  # evaluate at most this many held-out trips (0: all)
+  max_train_trips: 0  # train on the first N training trips only (0: all)
+peers:
+  enabled: true
+  quick: false
+  seeds: ""  # "0,1,2": the seed-settings table over seeds instead of `hev bench peers`
+# docs/results.md is written from the run when true
+write_docs: true
+# seconds, for the plan's estimate before it starts: measured on the 2-core development machine at
+# load 4-8 (BENCHMARKS.md, "hev bench train"; a 6-episode experiment=paper sweep, 3 jobs on 2 cores)
+cost:
+  process_s: 45  # start-up of one `hev` process and of each multirun job: imports, DP expert, plots
+  episode_s:
+    demo: {ddpg_expert: 3.3, ddpg: 3.0, dql: 2.1}
+    paper: {ddpg_expert: 5.0, ddpg: 4.5, dql: 1.1}
+    multitrip: {ddpg_expert: 1.5, ddpg: 1.4, dql: 1.0}  # a trip: 827 s on average, cycle1 1813 s
+  dp_s: 40  # one cycle's DP at the stage's grid
+  eval_cycle_s: 60  # one eval job: DP, its fuel-final-SoC curve, the baselines
+  eval_policy_s: 3  # one policy driven over one cycle
+  peers_s: 2400
+  peers_quick_s: 300

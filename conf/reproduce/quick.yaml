@@ -1,0 +1,35 @@
+# The quick profile: the same pipeline with a tiny budget, for CI and a first look (< 10 minutes on
+# 2 cores). Nothing here is a result: 8 episodes learn little. make reproduce-quick
+name: quick
+out: outputs/reproduce-quick
+eval_cycles: [cycle2, udds]
+seeds: [0]
+stage_overrides:
+  dp: [dp.soc_step=0.002, dp.pe_step_w=1000]
+  train: [dp.soc_step=0.002, dp.pe_step_w=1000, train.soc_correction_points=3]
+  eval: [eval.dp.soc_step=0.002, eval.dp.pe_step_w=1000, eval.curve_min_points=5]
+budgets:
+  demo:
+    overrides: [experiment=demo, train.episodes=8]
+    episodes: 8
+    seeds: [0]
+  paper:
+    overrides: [experiment=paper, train.episodes=3]
+    episodes: 3
+    seeds: [0]
+    cut: "quick profile: experiment=paper trains 3 of the seed's 1000 episodes, 1 seed"
+ablations:
+  seeds: [0]
+# dql here: ddpg_expert computes its expert's actions first (~40 s a job on the loaded machine)
+sensitivity:
+  agents: [dql]
+  variants: [voc150, soc_ref07, mass_p10]
+multi_trip:
+  agents: [ddpg_expert]
+  seeds: [0]
+  overrides: [train.episodes=4]
+  max_heldout: 3
+  max_train_trips: 4
+peers:
+  quick: true
+write_docs: false

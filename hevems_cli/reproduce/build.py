@@ -1,0 +1,187 @@
+"""The steps of a reproduce profile (`build_plan`): DP, the trainings (our defaults and the seed's
+budget, the ablations, the sensitivity variants, multi-trip), the evaluations that read them, the
+peer benchmark. Each step's jobs, labels and estimated seconds; `plan.assign_hashes` links them."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from hevems_cli.paths import CONF_DIR
+from hevems_cli.reproduce.plan import Axis, Step, assign_hashes
+from hevems_cli.reproduce.profile import multi_trip_split
+
+SEED = Axis("seed", (), "s", "${seed}")
+
+
+def _agent_axis(agents) -> Axis:
+    return Axis("agent", tuple(agents), "", "${hydra:runtime.choices.agent}")
+
+
+def _seed_axis(seeds) -> Axis:
+    return Axis("seed", tuple(int(s) for s in seeds), "s", "${seed}")
+
+
+def _launcher(cfg: DictConfig) -> list[str]:
+    return [f"hydra/launcher={cfg.launcher}"]
+
+
+def _train_step(cfg: DictConfig, name: str, out: Path, agents, seeds, overrides, budget_key: str, part: str,
+                labels: dict, extra_axis: Axis | None = None) -> Step:
+    ep = float(cfg.budgets[budget_key].episodes) if budget_key in cfg.budgets else 0.0
+    axes = [_agent_axis(agents), _seed_axis(seeds)] if extra_axis is None else \
+        [extra_axis, _agent_axis(agents), _seed_axis(seeds)]
+    step = Step(name, "train", [f"cycle={cfg.train_cycle}", *overrides, *cfg.stage_overrides.train, *_launcher(cfg)],
+                axes, out / name, part, labels=labels, process_s=cfg.cost.process_s, parallel=cfg.jobs_parallel)
+    return step, ep
+
+
+def _finish_train(cfg, step: Step, episodes: float, cost_key: str) -> Step:
+    step.build_jobs()
+    for j in step.jobs:
+        agent = j.values["agent"]
+        j.est_s = cfg.cost.process_s + episodes * float(cfg.cost.episode_s[cost_key].get(agent, 3.0))
+        j.labels.update({"agent": agent, "seed": j.values["seed"]})
+    return step
+
+
+def _dp_step(cfg, out: Path) -> Step:
+    s = Step("dp", "dp", [*cfg.stage_overrides.dp, *_launcher(cfg)],
+             [Axis("cycle", tuple(cfg.dp_cycles), "", "${hydra:runtime.choices.cycle}")], out / "dp", "dp",
+             est_default_s=cfg.cost.dp_s, process_s=cfg.cost.process_s, parallel=cfg.jobs_parallel)
+    s.build_jobs()
+    return s
+
+
+def _budget_steps(cfg, out: Path) -> list[Step]:
+    steps = []
+    for key, b in cfg.budgets.items():
+        step, ep = _train_step(cfg, f"train_{key}", out, cfg.agents, b.seeds, list(b.overrides), key, "train",
+                               {"budget": key, "train_set": cfg.train_cycle})
+        steps.append(_finish_train(cfg, step, float(b.episodes), key))
+    return steps
+
+
+def _ablation_step(cfg, out: Path) -> Step | None:
+    a = cfg.ablations
+    if not a.enabled or not a.variants:
+        return None
+    b = cfg.budgets[a.budget]
+    axis = Axis("+ablation", tuple(a.variants), "", "${hydra:runtime.choices.ablation}")
+    step, ep = _train_step(cfg, "train_ablation", out, [a.agent], a.seeds, list(b.overrides), a.budget, "ablation",
+                           {"budget": a.budget}, axis)
+    step = _finish_train(cfg, step, float(b.episodes), a.budget)
+    for j in step.jobs:
+        j.labels["variant"] = j.values["+ablation"]
+    return step
+
+
+def _sensitivity_step(cfg, out: Path) -> Step | None:
+    s = cfg.sensitivity
+    if not s.enabled or not s.variants:
+        return None
+    b = cfg.budgets[s.budget]
+    axis = Axis("+sensitivity", tuple(s.variants), "", "${hydra:runtime.choices.sensitivity}")
+    step, ep = _train_step(cfg, "train_sensitivity", out, s.agents, s.seeds, list(b.overrides), s.budget,
+                           "sensitivity", {"budget": s.budget}, axis)
+    step = _finish_train(cfg, step, float(b.episodes), s.budget)
+    for j in step.jobs:
+        j.labels["variant"] = j.values["+sensitivity"]
+    return step
+
+
+def _policies(steps: list[Step]) -> list[str]:
+    return [str((j.dir / "policy").resolve()) for s in steps for j in s.jobs]
+
+
+def _eval_step(cfg, name: str, out: Path, part: str, cycle_axis: Axis, base: list[str], sources: list[Step],
+               n_policies: int) -> Step:
+    runs = ",".join(_policies(sources))
+    step = Step(name, "eval", [*base, f"eval.runs=[{runs}]", "eval.plots=false", *cfg.stage_overrides.eval,
+                               *_launcher(cfg)],
+                [cycle_axis], out / name, part, upstream=[s.name for s in sources],
+                est_default_s=cfg.cost.eval_cycle_s + n_policies * cfg.cost.eval_policy_s,
+                process_s=cfg.cost.process_s, parallel=cfg.jobs_parallel)
+    step.build_jobs()
+    return step
+
+
+def _multi_trip_steps(cfg, out: Path, notes: list[str], cycle1_steps: list[Step]) -> list[Step]:
+    m = cfg.multi_trip
+    if not m.enabled:
+        return []
+    split = multi_trip_split(m.split)
+    if split is None or not (CONF_DIR / "experiment" / f"{m.experiment}.yaml").exists():
+        notes.append(f"multi_trip: skipped (conf/split/{m.split}.yaml or conf/experiment/{m.experiment}.yaml "
+                     "does not exist)")
+        return []
+    train_trips, held = split
+    if m.max_heldout and len(held) > m.max_heldout:
+        notes.append(f"multi_trip: {m.max_heldout} of the {len(held)} held-out trips evaluated (profile {cfg.name})")
+        held = held[: m.max_heldout]
+    overrides = [f"experiment={m.experiment}", *m.overrides]
+    if m.max_train_trips and len(train_trips) > m.max_train_trips:
+        notes.append(f"multi_trip: trained on {m.max_train_trips} of the {len(train_trips)} training trips "
+                     f"(profile {cfg.name})")
+        train_trips = train_trips[: m.max_train_trips]
+        overrides.append(f"train.cycles=[{','.join(train_trips)}]")
+    step, _ = _train_step(cfg, "train_multitrip", out, m.agents, m.seeds, overrides,
+                          "demo", "multi_trip", {"budget": m.experiment, "train_set": f"{len(train_trips)} trips"})
+    episodes = next((float(o.split("=", 1)[1]) for o in m.overrides if o.startswith("train.episodes=")),
+                    float(m.episodes))
+    step = _finish_train(cfg, step, episodes, "multitrip")
+    trips = Axis("cycle.trip_id", tuple(held), "", "${cycle.trip_id}")
+    ev = _eval_step(cfg, "eval_multitrip", out, "multi_trip", trips, ["cycle=catalog"], [step, *cycle1_steps],
+                    len(step.jobs) + sum(len(s.jobs) for s in cycle1_steps))
+    ev.labels["train_trips"] = train_trips
+    return [step, ev]
+
+
+def _peers_step(cfg, out: Path, notes: list[str]) -> Step | None:
+    p = cfg.peers
+    if not p.enabled:
+        return None
+    if importlib.util.find_spec("stable_baselines3") is None:
+        notes.append('peers: skipped: Stable-Baselines3 is not installed (pip install -e ".[peers]")')
+        return None
+    d = out / "peers"
+    if p.seeds:
+        cmd = [sys.executable, "-m", "hevems_cli.bench.peers", "--seeds", str(p.seeds), "--json", str(d / "summary.json")]
+    else:
+        cmd = ["bench", "peers", "--json", str(d / "summary.json"), *(["--quick"] if p.quick else [])]
+    s = Step("peers", "bench peers", [], [], d, "peers", command=cmd,
+             est_default_s=cfg.cost.peers_quick_s if p.quick else cfg.cost.peers_s)
+    s.build_jobs()
+    s.jobs[0].dir = d  # one job: the step's own folder
+    return s
+
+
+def build_plan(cfg: DictConfig, out: Path) -> tuple[list[Step], list[str]]:
+    """The steps of profile `cfg` writing under `out`, and notes on what it leaves out."""
+    notes: list[str] = [str(b.cut) for b in cfg.budgets.values() if b.get("cut")]
+    steps = [_dp_step(cfg, out), *_budget_steps(cfg, out)]
+    main_trains = [s for s in steps if s.part == "train"]
+    for extra in (_ablation_step(cfg, out),):
+        if extra is not None:
+            steps.append(extra)
+    cycles = Axis("cycle", tuple(cfg.eval_cycles), "", "${hydra:runtime.choices.cycle}")
+    sources = [s for s in steps if s.stage == "train"]
+    steps.append(_eval_step(cfg, "eval", out, "eval", cycles, [], sources, sum(len(s.jobs) for s in sources)))
+    sens = _sensitivity_step(cfg, out)
+    if sens is not None:
+        variants = Axis("+sensitivity", tuple(cfg.sensitivity.variants), "", "${hydra:runtime.choices.sensitivity}")
+        nominal = [s for s in main_trains if s.name == f"train_{cfg.sensitivity.budget}"]
+        ev = _eval_step(cfg, "eval_sensitivity", out, "sensitivity", variants,
+                        [f"cycle={cfg.sensitivity.eval_cycle}"], [sens, *nominal],
+                        len(sens.jobs) + sum(len(s.jobs) for s in nominal))
+        steps += [sens, ev]
+    cycle1 = [s for s in main_trains if s.name == "train_demo"]
+    steps += _multi_trip_steps(cfg, out, notes, cycle1)
+    peers = _peers_step(cfg, out, notes)
+    if peers is not None:
+        steps.append(peers)
+    assign_hashes(steps)
+    return steps, notes

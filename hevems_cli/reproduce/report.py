@@ -1,0 +1,227 @@
+"""OUT/results.json, OUT/results.md and OUT/figures/ of a reproduce run (and docs/results.md): the
+seed's Table 3 beside ours, the other cycles, multi-trip generalisation, ablations, sensitivity,
+the peer table, and readings computed from the figures (never written by hand)."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+from hevems_cli.io import write_json_atomic
+from hevems_cli.reproduce import figures as RF
+from hevems_cli.reproduce.collect import collect
+
+# seed Table 3 ("Equivalent Fuel Consumption for Different DRL Methods", on the real-world cycle;
+# "Fuel Economy*" as printed, unit not given) and Lian et al. 2020 (RI-DDPG, Prius model, UDDS)
+SEED_TABLE3 = {"dql": {"fuel_economy": 108.9, "train_h": 10.72},
+               "ddpg": {"fuel_economy": 148.87, "train_h": 28.76},
+               "ddpg_expert": {"fuel_economy": 208.15, "train_h": 8.24}}
+SEED_NAMES = {"dql": "DQL", "ddpg": "Conventional DDPG", "ddpg_expert": "Modified DDPG"}
+LIAN_2020 = "Lian et al. 2020 (RI-DDPG on a Prius model, UDDS): 93.3 % of DP, 3.57 vs 3.33 L/100 km (DP)"
+
+
+def _f(x, fmt="{:.1f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def _mm(m: dict, key: str, fmt="{:.1f}") -> str:
+    """mean [min, max] over seeds (the mean alone with one seed)."""
+    v = m.get(key)
+    if v is None:
+        return "-"
+    sp = m.get("spread", {}).get(key)
+    return fmt.format(v) + (f" [{fmt.format(sp[0])}, {fmt.format(sp[1])}]" if sp else "")
+
+
+def table3_md(methods: dict, cycle: str) -> list[str]:
+    lines = ["| method | seeds | % of DP | fuel L/100 km (as driven) | SoC-corrected L/100 km | final SoC | "
+             "Eq. 10 cost vs DP % | training s | seed's Table 3: fuel economy* / training h |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for name, m in methods.items():
+        seed = SEED_TABLE3.get(name)
+        seed_txt = f"{SEED_NAMES[name]}: {seed['fuel_economy']} / {seed['train_h']} h" if seed else ""
+        n = m.get("n_seeds") if m.get("agent") else "-"
+        lines.append(f"| {name} | {n} | {_mm(m, 'pct_of_dp')} | {_mm(m, 'fuel_l_per_100km', '{:.2f}')} | "
+                     f"{_mm(m, 'fuel_corrected_l_per_100km', '{:.2f}')} | {_mm(m, 'soc_final', '{:.3f}')} | "
+                     f"{_mm(m, 'cost_vs_dp_pct')} | {_mm(m, 'train_wall_s', '{:.0f}')} | {seed_txt} |")
+    lines.append(f"\n*on {cycle}; mean [min, max] over seeds; the seed's \"Fuel Economy\" column is printed "
+                 "without a unit (higher is better there); its times are hours on its hardware.*")
+    return lines
+
+
+def cycles_md(cycles: dict) -> list[str]:
+    names = list(dict.fromkeys(n for t in cycles.values() for n in t))
+    lines = ["| method | " + " | ".join(cycles) + " |", "|---|" + "---:|" * len(cycles)]
+    for n in names:
+        lines.append(f"| {n} | " + " | ".join(_mm(cycles[c].get(n, {}), "pct_of_dp") for c in cycles) + " |")
+    return lines
+
+
+def multi_trip_md(multi: dict) -> list[str]:
+    if "skipped" in multi:
+        return [f"Skipped: {multi['skipped']}."]
+    lines = [f"Trained on {len(multi['train_trips'])} CMAP trips (conf/split/); evaluated on "
+             f"{len(multi['held_out'])} held-out trips of households no agent saw.", "",
+             "| agent / training set | trips | % of DP median | mean | worst | final SoC range | Eq. 10 cost vs DP % median |",
+             "|---|---:|---:|---:|---:|---|---:|"]
+    for k, s in multi["summary"].items():
+        lines.append(f"| {k.replace('|', ' / ')} | {s['trips']} | {_f(s['pct_of_dp_median'])} | {_f(s['pct_of_dp_mean'])} | "
+                     f"{_f(s['pct_of_dp_min'])} | {_f(s['soc_final_min'], '{:.3f}')}-{_f(s['soc_final_max'], '{:.3f}')} | "
+                     f"{_f(s['cost_vs_dp_pct_median'])} |")
+    for a, w in multi["multi_trip_vs_cycle1"].items():
+        lines.append(f"\n{a}: multi-trip training is better than cycle1 alone on {w['trips_multi_trip_better']} of "
+                     f"{w['trips']} held-out trips (median difference {w['median_difference_pct_points']:+.1f} "
+                     "points of % of DP).")
+    lines += ["", "Per trip (% of DP; mean over seeds):", "",
+              "| trip | " + " | ".join(k.replace("|", " / ") for k in multi["summary"]) + " |",
+              "|---|" + "---:|" * len(multi["summary"])]
+    for trip, v in multi["per_trip"].items():
+        lines.append(f"| {trip} | " + " | ".join(_f(v.get(k, {}).get("pct_of_dp")) for k in multi["summary"]) + " |")
+    return lines
+
+
+def ablations_md(abl: dict) -> list[str]:
+    if not abl:
+        return ["Not run."]
+    full = abl.get("full", {}).get("pct_of_dp")
+    lines = ["| ddpg_expert | seeds | % of DP | change vs all pieces on (points) | final SoC | Eq. 10 cost vs DP % |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for k, m in abl.items():
+        d = None if full is None or m.get("pct_of_dp") is None or k == "full" else m["pct_of_dp"] - full
+        lines.append(f"| {'all pieces on' if k == 'full' else k} | {m['n_seeds']} | {_mm(m, 'pct_of_dp')} | "
+                     f"{_f(d, '{:+.1f}')} | {_mm(m, 'soc_final', '{:.3f}')} | {_mm(m, 'cost_vs_dp_pct')} |")
+    return lines
+
+
+def sensitivity_md(sens: dict) -> list[str]:
+    if not sens:
+        return ["Not run."]
+    cols = list(dict.fromkeys(k for v in sens.values() for k in v if k != "dp"))
+    lines = ["| variant | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+    for var, v in sens.items():
+        lines.append(f"| {var} | " + " | ".join(_f((v.get(c) or {}).get("pct_of_dp")) for c in cols) + " |")
+    lines.append("\n*% of DP of each method under the variant's model (DP re-solved on it); 'trained nominal' is "
+                 "the default-budget policy trained on the nominal model.*")
+    return lines
+
+
+def peers_md(peers: dict) -> list[str]:
+    if "skipped" in peers:
+        return [f"Skipped: Stable-Baselines3 is not installed ({peers['skipped']})."]
+    rows = peers.get("rows") or []
+    lines = ["| method | settings | % of DP | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r.get('method')} | {r.get('settings', 'seed')} | {_f(r.get('pct_of_dp'))} | "
+                     f"{_f(r.get('soc_final'), '{:.3f}')} | {_f(r.get('cost_vs_dp_pct'))} | {_f(r.get('wall_s'), '{:.0f}')} | "
+                     f"{_f(r.get('steps_per_s'), '{:.0f}')} |")
+    lines += [f"\n{x}" for x in peers.get("verdict", [])]
+    return lines
+
+
+def readings(res: dict) -> list[str]:
+    """The seed's claims against our figures, computed."""
+    m = res["methods"]
+    out = []
+    agents = [a for a in ("ddpg_expert", "ddpg", "dql") if m.get(a, {}).get("pct_of_dp") is not None]
+    if agents:
+        order = sorted(agents, key=lambda a: -m[a]["pct_of_dp"])
+        holds = order[0] == "ddpg_expert"
+        out.append(f"- Fuel (Table 3, {res['table3_cycle']}, our default budget): " + " > ".join(
+            f"{a} {m[a]['pct_of_dp']:.1f} %" for a in order) + f" of DP. The seed's order (modified DDPG best) "
+            f"{'holds' if holds else 'does not hold'} here.")
+        t = [a for a in agents if m[a].get("train_wall_s")]
+        if t:
+            fastest = min(t, key=lambda a: m[a]["train_wall_s"])
+            out.append("- Training time: " + ", ".join(f"{a} {m[a]['train_wall_s']:.0f} s" for a in t) +
+                       f"; fastest {fastest} (the seed: modified DDPG 8.24 h < DQL 10.72 h < conventional DDPG 28.76 h; "
+                       "ours is wall time for a fixed episode budget, not time to converge).")
+    for a in agents:
+        if m.get("rule", {}).get("pct_of_dp") is not None:
+            better = m[a]["pct_of_dp"] > m["rule"]["pct_of_dp"]
+            out.append(f"- {a} {'beats' if better else 'does not beat'} the rule baseline "
+                       f"({m[a]['pct_of_dp']:.1f} vs {m['rule']['pct_of_dp']:.1f} % of DP).")
+    return out
+
+
+def _provenance(cfg, out: Path, wall_s: float, walls: dict) -> dict:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    from hevems_cli.bench import cpu_name  # lazy: torch
+
+    return {"profile": str(cfg.name), "commit": commit, "machine": f"{cpu_name()}, {os.cpu_count()} CPUs",
+            "python": platform.python_version(), "date": time.strftime("%Y-%m-%d %H:%M %Z"),
+            "wall_s_this_invocation": wall_s, "out": str(out)}
+
+
+def markdown(res: dict, figs: list[Path], out: Path) -> str:
+    p = res["provenance"]
+    total = sum(v for v in res["step_wall_s"].values() if v)
+    lines = [f"# Reproducing the seed's experiments: profile `{p['profile']}`", "",
+             f"*Made by `hev experiment reproduce{' --quick' if p['profile'] == 'quick' else ''}` on {p['machine']}, "
+             f"{p['date']}, commit {p['commit']}; steps' wall time {total / 60:.1f} min "
+             f"(this invocation {p['wall_s_this_invocation'] / 60:.1f} min). Output: `{p['out']}`.*", ""]
+    if p["profile"] == "quick":
+        lines += ["**Quick profile: a tiny budget (a few episodes, 1 seed) that checks the pipeline end to end. "
+                  "Its figures are not results; `make reproduce` runs the full profile.**", ""]
+    lines += ["What the profile cuts:", *[f"- {c}" for c in res["cut"]], "",
+              "## Table 3", *table3_md(res["methods"], res["table3_cycle"]), "",
+              "For context: " + LIAN_2020 + ".", "", "Readings:", *readings(res), "",
+              "## % of DP on every evaluation cycle", *cycles_md(res["cycles"]), "",
+              "## Multi-trip (\"human-like\") training, held-out vehicles", *multi_trip_md(res["multi_trip"]), "",
+              "## Ablations (ddpg_expert, one guidance piece off)", *ablations_md(res["ablations"]), "",
+              "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", *sensitivity_md(res["sensitivity"]), "",
+              "## Stable-Baselines3 side by side", *peers_md(res["peers"]), "",
+              "## Figures", *[f"- `{f.relative_to(out) if out in f.parents else f}`" for f in figs], ""]
+    return "\n".join(lines)
+
+
+def _powertrain(cycle: str):
+    from hevems_cli.configs import compose_typed  # lazy: Hydra
+    from hevems_cli.model.build import build_powertrain
+
+    return build_powertrain(compose_typed("eval", [f"cycle={cycle}"]).vehicle)
+
+
+def write_figures(res: dict, rows_by_cycle: dict, out: Path) -> list[Path]:
+    fig_dir = out / "figures"
+    figs: list[Path] = []
+    for cyc, rows in rows_by_cycle.items():
+        if cyc == res["table3_cycle"]:  # Fig. 9/10: the unseen cycle
+            figs += RF.trajectory_figures(rows, cyc, fig_dir, "fig9_10", _powertrain(cyc))
+        elif cyc == "udds":  # Fig. 4/5
+            figs += RF.trajectory_figures(rows, cyc, fig_dir, "fig4_5")
+    figs.append(RF.reward_band_figure(res["train_runs"], fig_dir / "fig7_8_rewards.png"))
+    mt = RF.multi_trip_figure(res["multi_trip"], fig_dir / "multi_trip_pct_of_dp.png")
+    if mt is not None:
+        figs.append(mt)
+    return figs
+
+
+def write_all(cfg, steps, notes, out: Path, wall_s: float, walls: dict, docs: Path | None, log=print) -> list[Path]:
+    peers_note = next((n for n in notes if n.startswith("peers:")), None)
+    res, rows_by_cycle = collect(steps, out, peers_note)
+    res["cut"] = notes
+    res["provenance"] = _provenance(cfg, out, wall_s, walls)
+    figs = write_figures(res, rows_by_cycle, out)
+    res["figures"] = [str(f.relative_to(out)) for f in figs]
+    write_json_atomic(out / "results.json", res)
+    md = markdown(res, figs, out)
+    written = [out / "results.json", _write_text(out / "results.md", md)]
+    if docs is not None:
+        written.append(_write_text(docs, md))
+    return written
+
+
+def _write_text(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path

@@ -1,0 +1,150 @@
+"""`hev experiment reproduce`: the plan, its resume logic (a finished job with the same arguments is
+skipped, a changed one is not), results.json's contract from a fake run folder, bad profiles."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import pytest
+
+from hevems_cli.errors import HevError
+from hevems_cli.reproduce import plan as P
+from hevems_cli.reproduce.build import build_plan
+from hevems_cli.reproduce.collect import collect
+from hevems_cli.reproduce.profile import load_profile
+from pipelines import reproduce as R
+
+# a small profile: no multi-trip (its split may be absent), no peers
+SMALL = ["multi_trip.enabled=false", "peers.enabled=false", "sensitivity.enabled=false"]
+
+
+def _plan(tmp_path, extra=()):
+    cfg = load_profile("quick", [*SMALL, *extra])
+    return build_plan(cfg, tmp_path / "out")[0]
+
+
+def _finish(job: P.Job, step: P.Step, summary: dict | None = None) -> None:
+    job.dir.mkdir(parents=True, exist_ok=True)
+    (job.dir / "summary.json").write_text(json.dumps(summary or {}))
+    P.mark_done(job, step, 1.0)
+
+
+def test_plan_has_one_job_per_agent_and_seed_of_each_budget(tmp_path):
+    cfg = load_profile("quick", [*SMALL, "seeds=[0,1]", "budgets.demo.seeds=[0,1]"])
+    steps = {s.name: s for s in build_plan(cfg, tmp_path)[0]}
+    assert list(steps) == ["dp", "train_demo", "train_paper", "train_ablation", "eval"]
+    names = {j.name for j in steps["train_demo"].jobs}
+    assert names == {f"{a}_s{s}" for a in ("ddpg_expert", "ddpg", "dql") for s in (0, 1)}
+    assert len(steps["train_ablation"].jobs) == 4 and {j.labels["variant"] for j in steps["train_ablation"].jobs} == \
+        {"no_eps", "no_noise", "no_preload", "no_bc"}
+    # the eval reads every trained policy, by path
+    runs = next(a for a in steps["eval"].args if a.startswith("eval.runs="))
+    n_policies = sum(len(steps[s].jobs) for s in ("train_demo", "train_paper", "train_ablation"))
+    assert runs.count("/policy") == n_policies
+    assert len({j.hash for s in steps.values() for j in s.jobs}) == sum(len(s.jobs) for s in steps.values())
+
+
+def test_a_finished_job_is_skipped_and_a_changed_config_is_not(tmp_path):
+    steps = {s.name: s for s in _plan(tmp_path)}
+    demo = steps["train_demo"]
+    job = demo.jobs[0]
+    assert job in P.pending(demo)
+    _finish(job, demo)
+    assert job not in P.pending(demo) and len(P.pending(demo)) == len(demo.jobs) - 1
+    # the same profile built again: same hashes, still skipped
+    again = {s.name: s for s in _plan(tmp_path)}
+    assert len(P.pending(again["train_demo"])) == len(demo.jobs) - 1
+    # a changed budget: the job and every evaluation downstream of it run again
+    changed = {s.name: s for s in _plan(tmp_path, ["budgets.demo.overrides=[experiment=demo,train.episodes=9]"])}
+    assert len(P.pending(changed["train_demo"])) == len(demo.jobs)
+    assert changed["eval"].jobs[0].hash != steps["eval"].jobs[0].hash
+    assert changed["dp"].jobs[0].hash == steps["dp"].jobs[0].hash
+    # summary.json without step.json (killed before it was recorded) is not finished
+    (demo.jobs[1].dir).mkdir(parents=True)
+    (demo.jobs[1].dir / "summary.json").write_text("{}")
+    assert demo.jobs[1] in P.pending(demo)
+
+
+def test_resume_groups_rerun_exactly_the_pending_jobs(tmp_path):
+    cfg = load_profile("quick", [*SMALL, "budgets.demo.seeds=[0,1,2]"])
+    demo = next(s for s in build_plan(cfg, tmp_path)[0] if s.name == "train_demo")
+    done = {("ddpg", 1), ("dql", 0), ("dql", 1), ("dql", 2)}
+    for j in demo.jobs:
+        if (j.values["agent"], j.values["seed"]) in done:
+            _finish(j, demo)
+    todo = P.pending(demo)
+    covered = []
+    for group in P.sweep_groups(demo, todo):
+        args = P.sweep_args(demo, group)
+        ax = {a.split("=", 1)[0]: a.split("=", 1)[1].split(",") for a in args if a.startswith(("agent=", "seed="))}
+        covered += [(a, int(s)) for a, s in itertools.product(ax["agent"], ax["seed"])]
+    assert sorted(covered) == sorted((j.values["agent"], j.values["seed"]) for j in todo)
+    assert not set(covered) & done
+
+
+def test_sweep_subdir_names_the_job_folder(tmp_path):
+    demo = next(s for s in _plan(tmp_path) if s.name == "train_demo")
+    args = P.sweep_args(demo, demo.jobs)
+    assert args[:2] == ["train", "-m"]
+    assert f"hydra.sweep.dir={demo.dir}" in args
+    sub = next(a for a in args if a.startswith("hydra.sweep.subdir="))
+    assert sub == "hydra.sweep.subdir=${hydra:runtime.choices.agent}_s${seed}"
+    assert {j.name for j in demo.jobs} == {f"{a}_s0" for a in ("ddpg_expert", "ddpg", "dql")}
+
+
+def _method(kind: str, pct: float, cost: float, policy: str | None = None, soc: float = 0.6) -> dict:
+    m = {"kind": kind, "pct_of_dp": pct, "soc_final": soc, "cost_total": cost, "fuel_l_per_100km": 3.0,
+         "fuel_corrected_l_per_100km": 3.1, "train_wall_s": 10.0 if policy else None}
+    if policy:
+        m["policy"] = policy
+    return m
+
+
+def test_results_json_contract_from_a_fake_run(tmp_path):
+    steps = _plan(tmp_path, ["budgets.demo.seeds=[0,1]"])
+    by = {s.name: s for s in steps}
+    for s in steps:
+        if s.stage == "train":
+            for j in s.jobs:
+                _finish(j, s, {"train_wall_s": 10.0, "episodes": 8})
+    for j in by["eval"].jobs:
+        methods = {"dp": _method("dp", 100.0, 400.0), "rule": _method("rule", 80.0, 500.0),
+                   "ecms": _method("ecms", 95.0, 420.0)}
+        for s in ("train_demo", "train_paper", "train_ablation"):
+            for tj in by[s].jobs:
+                pct = 90.0 + tj.values["seed"]  # seeds 0 and 1: mean 90.5, spread [90, 91]
+                methods[f"{tj.name}-{s}"] = _method("policy", pct, 440.0, str(tj.dir / "policy"))
+        _finish(j, by["eval"], {"cycle": j.values["cycle"], "methods": methods})
+    res, rows = collect(steps, tmp_path / "out")
+    m = res["methods"]
+    assert {"dp", "rule", "ecms", "ddpg_expert", "ddpg", "dql", "ddpg_expert@paper"} <= set(m)
+    for name, v in m.items():
+        assert {"pct_of_dp", "soc_final", "cost_total", "train_wall_s"} <= set(v), name
+    assert m["ddpg_expert"]["n_seeds"] == 2 and m["ddpg_expert"]["pct_of_dp"] == pytest.approx(90.5)
+    assert m["ddpg_expert"]["spread"]["pct_of_dp"] == [90.0, 91.0]
+    assert m["ddpg_expert"]["cost_vs_dp_pct"] == pytest.approx(10.0)  # 440 / 400 - 1
+    assert m["dp"]["cost_vs_dp_pct"] == pytest.approx(0.0)
+    assert res["table3_cycle"] == "cycle2" and set(res["cycles"]) == {"cycle2", "udds"}
+    assert "skipped" in res["peers"] and "multi_trip" in res
+    assert set(res["ablations"]) == {"full", "no_eps", "no_noise", "no_preload", "no_bc"}
+    json.dumps(res)  # serialisable as it stands
+
+
+def test_unknown_profile_or_key_is_one_line(tmp_path, capsys):
+    with pytest.raises(HevError, match=r"profile 'nope': no conf/reproduce/nope.yaml \(options: full, quick\)"):
+        load_profile("nope")
+    with pytest.raises(HevError, match="profile 'quick'.*no_such_key"):
+        load_profile("quick", ["no_such_key=1"])
+    assert R.main(["--profile", "nope", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nope" in err[0] and "full, quick" in err[0]
+
+
+def test_plan_only_prints_the_estimate_and_runs_nothing(tmp_path, capsys):
+    assert R.main(["--quick", "--plan-only", "--out", str(tmp_path / "o"), *SMALL]) == 0
+    out = capsys.readouterr().out
+    assert "estimated total:" in out and "train_demo" in out
+    assert not (tmp_path / "o" / "train_demo").exists()
+    assert Path(tmp_path / "o" / "reproduce.log").read_text().count("estimated total:") == 1
