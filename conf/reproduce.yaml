@@ -26,22 +26,23 @@ budgets:
     episodes: 48
     seeds: [0, 1, 2]
   paper:
-    overrides: [experiment=paper, train.episodes=250]
-    episodes: 250
+    overrides: [experiment=paper, train.episodes=150]
+    episodes: 150
     seeds: [0, 1, 2]
-    cut: "experiment=paper trains 250 of the seed's 1000 episodes (3 seeds x 3 agents x 1000 episodes
-      is ~4.5 h of one core per 1000 episodes of all three agents, ~135 min on 2 cores; 250 keeps 3 seeds)"
+    cut: "experiment=paper trains 150 of the seed's 1000 episodes, 3 seeds: 1000 episodes of the three
+      agents take ~1.8 h of one core per seed (est. 3.0 + 2.6 + 1.0 s an episode), 3 seeds ~2.8 h on
+      2 cores; 150 episodes keep the spread over 3 seeds within the 100 minutes"
 ablations:
   enabled: true
   agent: ddpg_expert
   budget: demo
-  seeds: [0, 1, 2]
+  seeds: [0]  # cut: 1 seed (the full pieces-on agent has 3, train_demo)
   variants: [no_eps, no_noise, no_preload, no_bc]  # conf/ablation/NAME.yaml
 sensitivity:
   enabled: true
-  agents: [ddpg_expert, dql]
+  agents: [ddpg_expert]
   budget: demo
-  seeds: [0]
+  seeds: [0]  # cut: 1 seed, ddpg_expert only
   variants: [voc150, soc_ref07, mass_p10, mass_m10]  # conf/sensitivity/NAME.yaml
   eval_cycle: cycle2
 multi_trip:
@@ -49,8 +50,8 @@ multi_trip:
   experiment: multitrip  # conf/experiment/multitrip.yaml: train.cycles = the split's training trips
   split: leave_vehicles_out  # conf/split/NAME.yaml: lists train and held_out (other households)
   episodes: 112  # the experiment's budget (for the estimate): 4 passes over 28 trips
-  agents: [ddpg_expert, dql]
-  seeds: [0, 1, 2]
+  agents: [ddpg_expert]
+  seeds: [0, 1]  # cut: 2 seeds (its expert's implied actions on 28 trips: ~8 min a job)
   overrides: []
   max_heldout: 0  # evaluate at most this many held-out trips (0: all)
   max_train_trips: 0  # train on the first N training trips only (0: all)
@@ -66,8 +67,11 @@ cost:
   process_s: 45  # start-up of one `hev` process and of each multirun job: imports, DP expert, plots
   episode_s:
     demo: {ddpg_expert: 3.3, ddpg: 3.0, dql: 2.1}
-    paper: {ddpg_expert: 5.0, ddpg: 4.5, dql: 1.1}
+    # experiment=paper: one env, ~450 updates an episode (measured) at hev bench train's updates/s
+    paper: {ddpg_expert: 3.0, ddpg: 2.6, dql: 1.0}
     multitrip: {ddpg_expert: 1.5, ddpg: 1.4, dql: 1.0}  # a trip: 827 s on average, cycle1 1813 s
+  expert_s: 40  # ddpg_expert's implied equivalence actions of its DP expert on cycle1 (1813 steps)
+  trip_steps_mean: 827  # steps of a training trip of conf/split/leave_vehicles_out.yaml, on average
   dp_s: 40  # one cycle's DP at the stage's grid
   eval_cycle_s: 60  # one eval job: DP, its fuel-final-SoC curve, the baselines
   eval_policy_s: 3  # one policy driven over one cycle

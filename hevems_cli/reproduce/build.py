@@ -39,11 +39,14 @@ def _train_step(cfg: DictConfig, name: str, out: Path, agents, seeds, overrides,
     return step, ep
 
 
-def _finish_train(cfg, step: Step, episodes: float, cost_key: str) -> Step:
+def _finish_train(cfg, step: Step, episodes: float, cost_key: str, expert_scale: float = 1.0) -> Step:
+    """Jobs with their estimate: start-up, episodes x the per-episode cost, and for ddpg_expert with
+    the equivalence action (not experiment=paper's power action) the expert's implied actions."""
     step.build_jobs()
     for j in step.jobs:
         agent = j.values["agent"]
-        j.est_s = cfg.cost.process_s + episodes * float(cfg.cost.episode_s[cost_key].get(agent, 3.0))
+        expert = cfg.cost.expert_s * expert_scale if agent == "ddpg_expert" and cost_key != "paper" else 0.0
+        j.est_s = cfg.cost.process_s + expert + episodes * float(cfg.cost.episode_s[cost_key].get(agent, 3.0))
         j.labels.update({"agent": agent, "seed": j.values["seed"]})
     return step
 
@@ -132,7 +135,8 @@ def _multi_trip_steps(cfg, out: Path, notes: list[str], cycle1_steps: list[Step]
                           "demo", "multi_trip", {"budget": m.experiment, "train_set": f"{len(train_trips)} trips"})
     episodes = next((float(o.split("=", 1)[1]) for o in m.overrides if o.startswith("train.episodes=")),
                     float(m.episodes))
-    step = _finish_train(cfg, step, episodes, "multitrip")
+    # the expert's implied actions scale with the training trips' steps (cycle1: 1813)
+    step = _finish_train(cfg, step, episodes, "multitrip", len(train_trips) * cfg.cost.trip_steps_mean / 1813.0)
     trips = Axis("cycle.trip_id", tuple(held), "", "${cycle.trip_id}")
     ev = _eval_step(cfg, "eval_multitrip", out, "multi_trip", trips, ["cycle=catalog"], [step, *cycle1_steps],
                     len(step.jobs) + sum(len(s.jobs) for s in cycle1_steps))

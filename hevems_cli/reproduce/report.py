@@ -63,6 +63,8 @@ def cycles_md(cycles: dict) -> list[str]:
 def multi_trip_md(multi: dict) -> list[str]:
     if "skipped" in multi:
         return [f"Skipped: {multi['skipped']}."]
+    if not multi.get("per_trip"):
+        return ["No held-out trip evaluated yet (the eval_multitrip step has not finished)."]
     lines = [f"Trained on {len(multi['train_trips'])} CMAP trips (conf/split/); evaluated on "
              f"{len(multi['held_out'])} held-out trips of households no agent saw.", "",
              "| agent / training set | trips | % of DP median | mean | worst | final SoC range | Eq. 10 cost vs DP % median |",
@@ -93,6 +95,15 @@ def ablations_md(abl: dict) -> list[str]:
         d = None if full is None or m.get("pct_of_dp") is None or k == "full" else m["pct_of_dp"] - full
         lines.append(f"| {'all pieces on' if k == 'full' else k} | {m['n_seeds']} | {_mm(m, 'pct_of_dp')} | "
                      f"{_f(d, '{:+.1f}')} | {_mm(m, 'soc_final', '{:.3f}')} | {_mm(m, 'cost_vs_dp_pct')} |")
+    sp = abl.get("full", {}).get("spread", {}).get("pct_of_dp")
+    lo, hi = sp if sp else (full, full)
+    for k, m in abl.items():
+        v = m.get("pct_of_dp")
+        if k == "full" or v is None or full is None:
+            continue
+        where = "below" if v < lo else "above" if v > hi else "within"
+        lines.append(f"- {k}: {v:.1f} % of DP, {where} the range of the agent with every piece on "
+                     f"({lo:.1f}-{hi:.1f} over {abl['full']['n_seeds']} seed(s)).")
     return lines
 
 
@@ -105,6 +116,11 @@ def sensitivity_md(sens: dict) -> list[str]:
         lines.append(f"| {var} | " + " | ".join(_f((v.get(c) or {}).get("pct_of_dp")) for c in cols) + " |")
     lines.append("\n*% of DP of each method under the variant's model (DP re-solved on it); 'trained nominal' is "
                  "the default-budget policy trained on the nominal model.*")
+    for var, v in sens.items():
+        order = [c for c in sorted(cols, key=lambda c: -((v.get(c) or {}).get("pct_of_dp") or -1e9))
+                 if (v.get(c) or {}).get("pct_of_dp") is not None]
+        if order:
+            lines.append(f"- {var}: " + " > ".join(order))
     return lines
 
 
@@ -155,7 +171,8 @@ def _provenance(cfg, out: Path, wall_s: float, walls: dict) -> dict:
         commit = ""
     from hevems_cli.bench import cpu_name  # lazy: torch
 
-    return {"profile": str(cfg.name), "commit": commit, "machine": f"{cpu_name()}, {os.cpu_count()} CPUs",
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return {"profile": str(cfg.name), "commit": commit, "machine": cpu_name(), "load_at_report": load,
             "python": platform.python_version(), "date": time.strftime("%Y-%m-%d %H:%M %Z"),
             "wall_s_this_invocation": wall_s, "out": str(out)}
 
@@ -171,14 +188,14 @@ def markdown(res: dict, figs: list[Path], out: Path) -> str:
         lines += ["**Quick profile: a tiny budget (a few episodes, 1 seed) that checks the pipeline end to end. "
                   "Its figures are not results; `make reproduce` runs the full profile.**", ""]
     lines += ["What the profile cuts:", *[f"- {c}" for c in res["cut"]], "",
-              "## Table 3", *table3_md(res["methods"], res["table3_cycle"]), "",
+              "## Table 3", "", *table3_md(res["methods"], res["table3_cycle"]), "",
               "For context: " + LIAN_2020 + ".", "", "Readings:", *readings(res), "",
-              "## % of DP on every evaluation cycle", *cycles_md(res["cycles"]), "",
-              "## Multi-trip (\"human-like\") training, held-out vehicles", *multi_trip_md(res["multi_trip"]), "",
-              "## Ablations (ddpg_expert, one guidance piece off)", *ablations_md(res["ablations"]), "",
-              "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", *sensitivity_md(res["sensitivity"]), "",
-              "## Stable-Baselines3 side by side", *peers_md(res["peers"]), "",
-              "## Figures", *[f"- `{f.relative_to(out) if out in f.parents else f}`" for f in figs], ""]
+              "## % of DP on every evaluation cycle", "", *cycles_md(res["cycles"]), "",
+              "## Multi-trip (\"human-like\") training, held-out vehicles", "", *multi_trip_md(res["multi_trip"]), "",
+              "## Ablations (ddpg_expert, one guidance piece off)", "", *ablations_md(res["ablations"]), "",
+              "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", "", *sensitivity_md(res["sensitivity"]), "",
+              "## Stable-Baselines3 side by side", "", *peers_md(res["peers"]), "",
+              "## Figures", "", *[f"- `{f.relative_to(out) if out in f.parents else f}`" for f in figs], ""]
     return "\n".join(lines)
 
 
