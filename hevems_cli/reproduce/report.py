@@ -24,7 +24,7 @@ LIAN_2020 = "Lian et al. 2020 (RI-DDPG on a Prius model, UDDS): 93.3 % of DP, 3.
 
 
 def _f(x, fmt="{:.1f}") -> str:
-    return "-" if x is None else fmt.format(x)
+    return "-" if x is None or (isinstance(x, float) and x != x) else fmt.format(x)
 
 
 def _mm(m: dict, key: str, fmt="{:.1f}") -> str:
@@ -128,12 +128,15 @@ def peers_md(peers: dict) -> list[str]:
     if "skipped" in peers:
         return [f"Skipped: Stable-Baselines3 is not installed ({peers['skipped']})."]
     rows = peers.get("rows") or []
-    lines = ["| method | settings | % of DP | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s |",
-             "|---|---|---:|---:|---:|---:|---:|"]
+    lines = [f"`{peers.get('command', 'hev bench peers')}`: cycle {peers.get('cycle')}, {peers.get('episodes')} "
+             "episodes each (the same env steps).", "",
+             "| method | settings | gap to DP % | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s | "
+             "episodes to 5 % | to 3 % |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r.get('method')} | {r.get('settings', 'seed')} | {_f(r.get('pct_of_dp'))} | "
+        lines.append(f"| {r.get('method')} | {r.get('settings', 'seed')} | {_f(r.get('gap_to_dp_pct'))} | "
                      f"{_f(r.get('soc_final'), '{:.3f}')} | {_f(r.get('cost_vs_dp_pct'))} | {_f(r.get('wall_s'), '{:.0f}')} | "
-                     f"{_f(r.get('steps_per_s'), '{:.0f}')} |")
+                     f"{_f(r.get('env_steps_per_s'), '{:.0f}')} | {r.get('episodes_to_5pct') or '-'} | "
+                     f"{r.get('episodes_to_3pct') or '-'} |")
     lines += [f"\n{x}" for x in peers.get("verdict", [])]
     return lines
 
