@@ -5,6 +5,9 @@
 # the two lists are the same). Episode e runs trip e mod 28: 112 episodes = 4 passes over the 28 trips,
 # 92616 env steps, about the env steps of `experiment=demo` on cycle1 (48 x 1813).
 # hev train experiment=multitrip agent=ddpg_expert ; evaluate on the split's `held_out` trips.
+# Cost: the first run solves DP and the SoC-correction curves of all 28 trips (measured: 17 min wall,
+# 10 CPU-min, on the loaded 2-core machine, for 29 s of training at 16 episodes); they are cached
+# under `dp.cache_dir` (.hev_cache/dp), so later runs and other agents reuse them.
 train:
   episodes: 112
   eval_every: 56
