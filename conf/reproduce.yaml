@@ -51,7 +51,7 @@ multi_trip:
   split: leave_vehicles_out  # conf/split/NAME.yaml: lists train and held_out (other households)
   episodes: 112  # the experiment's budget (for the estimate): 4 passes over 28 trips
   agents: [ddpg_expert]
-  seeds: [0, 1]  # cut: 2 seeds (its expert's implied actions on 28 trips: ~8 min a job)
+  seeds: [0]  # cut: 1 seed (its expert's implied actions on 28 trips: ~8 min a job, after ~10 min of DP)
   overrides: []
   max_heldout: 0  # evaluate at most this many held-out trips (0: all)
   max_train_trips: 0  # train on the first N training trips only (0: all)
@@ -64,14 +64,15 @@ write_docs: true
 # seconds, for the plan's estimate before it starts: measured on the 2-core development machine at
 # load 4-8 (BENCHMARKS.md, "hev bench train"; a 6-episode experiment=paper sweep, 3 jobs on 2 cores)
 cost:
-  process_s: 45  # start-up of one `hev` process and of each multirun job: imports, DP expert, plots
+  process_s: 25  # start-up of one `hev` process and of each multirun job: imports, data, DP expert, plots
   episode_s:
     demo: {ddpg_expert: 3.3, ddpg: 3.0, dql: 2.1}
     # experiment=paper: one env, ~450 updates an episode (measured) at hev bench train's updates/s
     paper: {ddpg_expert: 3.0, ddpg: 2.6, dql: 1.0}
     multitrip: {ddpg_expert: 1.5, ddpg: 1.4, dql: 1.0}  # a trip: 827 s on average, cycle1 1813 s
-  expert_s: 40  # ddpg_expert's implied equivalence actions of its DP expert on cycle1 (1813 steps)
+  expert_s: 35  # ddpg_expert's implied equivalence actions of its DP expert on cycle1 (1813 steps)
   trip_steps_mean: 827  # steps of a training trip of conf/split/leave_vehicles_out.yaml, on average
+  trip_cache_s: 21  # DP and SoC-correction curve of one training trip, once (28 trips: ~10 CPU-min)
   dp_s: 40  # one cycle's DP at the stage's grid
   eval_cycle_s: 60  # one eval job: DP, its fuel-final-SoC curve, the baselines
   eval_policy_s: 3  # one policy driven over one cycle

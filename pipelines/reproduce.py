@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import signal
 import subprocess
 import sys
 import threading
@@ -64,12 +65,43 @@ def _heartbeat(step: P.Step, est_s: float, t0: float, stop: threading.Event, log
         log(f"      ... {step.name}: {P.fmt_s(time.perf_counter() - t0)} of est {P.fmt_s(est_s)}")
 
 
+def _stop(proc: subprocess.Popen) -> None:
+    """The stage and its sweep workers: its own process group, TERM, then KILL after 20 s (a joblib
+    sweep whose workers died can hang on TERM)."""
+    for sig, wait_s in ((signal.SIGTERM, 20.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(wait_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
 def _run_command(cmd: list[str], logfile: Path, env: dict) -> int:
+    """One stage call, output appended to `logfile`; the stage is stopped with this process (a kill
+    of `hev experiment reproduce` must not leave a sweep running: the next run resumes it)."""
     logfile.parent.mkdir(parents=True, exist_ok=True)
     with logfile.open("a") as f:
         f.write(f"\n$ {shlex.join(cmd)}\n")
         f.flush()
-        return subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        try:
+            return proc.wait()
+        finally:
+            if proc.poll() is None:
+                _stop(proc)
+
+
+def _terminate_on_sigterm() -> None:
+    """SIGTERM (kill, a job scheduler) unwinds like Ctrl-C, so the running stage is stopped too."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, handler)
 
 
 def _clear_stale(jobs: list[P.Job]) -> None:
@@ -169,11 +201,15 @@ def _run(a, cfg, out: Path, steps: list[P.Step], notes: list[str], log) -> int:
     if a.plan_only:
         return 0
     t0 = time.perf_counter()
+    _terminate_on_sigterm()
     try:
         walls = run_plan(steps, out, log, progress)
     except StepFailed as exc:
         log(f"hev experiment reproduce: {exc}; run the same command again to resume")
         return 1
+    except KeyboardInterrupt:
+        log("hev experiment reproduce: interrupted; run the same command again to resume")
+        return 130
     from hevems_cli.reproduce import report  # lazy: matplotlib, pandas
 
     docs = Path(a.docs) if a.docs else (Path("docs/results.md") if cfg.write_docs else None)

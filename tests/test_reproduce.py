@@ -148,3 +148,33 @@ def test_plan_only_prints_the_estimate_and_runs_nothing(tmp_path, capsys):
     assert "estimated total:" in out and "train_demo" in out
     assert not (tmp_path / "o" / "train_demo").exists()
     assert Path(tmp_path / "o" / "reproduce.log").read_text().count("estimated total:") == 1
+
+
+def test_multi_trip_compares_each_held_out_trip_by_training_set(tmp_path):
+    cfg = load_profile("quick", ["peers.enabled=false", "sensitivity.enabled=false"])
+    steps, _ = build_plan(cfg, tmp_path / "out")
+    by = {s.name: s for s in steps}
+    if "eval_multitrip" not in by:
+        pytest.skip("no multi-trip split in conf/split/")
+    for s in steps:
+        if s.stage == "train":
+            for j in s.jobs:
+                _finish(j, s, {"train_wall_s": 10.0})
+    ev = by["eval_multitrip"]
+    multi = by["train_multitrip"].jobs[0]
+    cycle1 = next(j for j in by["train_demo"].jobs if j.values["agent"] == multi.values["agent"])
+    for i, j in enumerate(ev.jobs):  # multi-trip better on every trip but the last
+        m_pct = 95.0 if i < len(ev.jobs) - 1 else 80.0
+        _finish(j, ev, {"cycle": j.values["cycle.trip_id"], "methods": {
+            "dp": _method("dp", 100.0, 400.0),
+            "a": _method("policy", m_pct, 420.0, str(multi.dir / "policy")),
+            "b": _method("policy", 90.0, 430.0, str(cycle1.dir / "policy"), soc=0.55)}})
+    res, _ = collect(steps, tmp_path / "out")
+    mt = res["multi_trip"]
+    agent = multi.values["agent"]
+    assert set(mt["per_trip"]) == set(ev.labels and [j.values["cycle.trip_id"] for j in ev.jobs])
+    assert mt["multi_trip_vs_cycle1"][agent] == {"trips_multi_trip_better": len(ev.jobs) - 1, "trips": len(ev.jobs),
+                                                 "median_difference_pct_points": 5.0}
+    s = mt["summary"][f"{agent}|cycle1"]
+    assert s["pct_of_dp_median"] == 90.0 and s["soc_final_min"] == 0.55
+    assert mt["summary"][f"{agent}|multi-trip"]["pct_of_dp_min"] == 80.0

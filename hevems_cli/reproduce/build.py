@@ -131,17 +131,26 @@ def _multi_trip_steps(cfg, out: Path, notes: list[str], cycle1_steps: list[Step]
                      f"(profile {cfg.name})")
         train_trips = train_trips[: m.max_train_trips]
         overrides.append(f"train.cycles=[{','.join(train_trips)}]")
-    step, _ = _train_step(cfg, "train_multitrip", out, m.agents, m.seeds, overrides,
-                          "demo", "multi_trip", {"budget": m.experiment, "train_set": f"{len(train_trips)} trips"})
     episodes = next((float(o.split("=", 1)[1]) for o in m.overrides if o.startswith("train.episodes=")),
                     float(m.episodes))
-    # the expert's implied actions scale with the training trips' steps (cycle1: 1813)
-    step = _finish_train(cfg, step, episodes, "multitrip", len(train_trips) * cfg.cost.trip_steps_mean / 1813.0)
+    # the first seed alone: it solves DP and the SoC-correction curves of every training trip into
+    # dp.cache_dir, which the other seeds then read (in parallel they would each solve them)
+    steps = []
+    for name, seeds, first in (("train_multitrip", m.seeds[:1], True), ("train_multitrip_more", m.seeds[1:], False)):
+        if not seeds:
+            continue
+        step, _ = _train_step(cfg, name, out, m.agents, seeds, overrides, "demo", "multi_trip",
+                              {"budget": m.experiment, "train_set": f"{len(train_trips)} trips"})
+        # the expert's implied actions scale with the training trips' steps (cycle1: 1813)
+        step = _finish_train(cfg, step, episodes, "multitrip", len(train_trips) * cfg.cost.trip_steps_mean / 1813.0)
+        if first:
+            step.process_s += len(train_trips) * cfg.cost.trip_cache_s
+        steps.append(step)
     trips = Axis("cycle.trip_id", tuple(held), "", "${cycle.trip_id}")
-    ev = _eval_step(cfg, "eval_multitrip", out, "multi_trip", trips, ["cycle=catalog"], [step, *cycle1_steps],
-                    len(step.jobs) + sum(len(s.jobs) for s in cycle1_steps))
+    ev = _eval_step(cfg, "eval_multitrip", out, "multi_trip", trips, ["cycle=catalog"], [*steps, *cycle1_steps],
+                    sum(len(s.jobs) for s in (*steps, *cycle1_steps)))
     ev.labels["train_trips"] = train_trips
-    return [step, ev]
+    return [*steps, ev]
 
 
 def _peers_step(cfg, out: Path, notes: list[str]) -> Step | None:
