@@ -106,14 +106,16 @@ class Policy:
         a = self.network_action(steps, k, soc)
         if not self.equivalence:
             return a
-        if pt is None:
-            raise HevError(f"policy {self.source}: equivalence actions need the powertrain to give an engine power")
+        self._require_powertrain(pt)
         return engine_power_of_equivalence(pt, steps, k, soc, a, self.action, self._split)
+
+    def _require_powertrain(self, pt) -> None:
+        if self.equivalence and pt is None:
+            raise HevError(f"policy {self.source}: equivalence actions need the powertrain to give an engine power")
 
     def controller(self, steps, pt=None):
         """`policy(k, soc) -> W` for `hevems_cli.model.api.rollout` (`pt`: see `engine_power_w`)."""
-        if self.equivalence and pt is None:
-            raise HevError(f"policy {self.source}: equivalence actions need the powertrain to give an engine power")
+        self._require_powertrain(pt)  # before a rollout starts, not at its first step
         return lambda k, soc: self.engine_power_w(steps, k, soc, pt)
 
 
