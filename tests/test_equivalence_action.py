@@ -107,6 +107,29 @@ def test_implied_actions_reproduce_every_reachable_expert_power(pt, steps):
     assert hit == reachable
 
 
+def test_implied_actions_equal_the_per_level_search(pt, steps):
+    """The fast conversion (model evaluated once per grid power) against the definition: every
+    level through `engine_power_of_action`, the closest power, the middle of the tied run."""
+    meta = action_meta(ENV, pt)
+    dp = solve(pt, steps, PROBLEM, DPGridConfig(progress=False, cache=False, plots=False))
+    actions = implied_actions(pt, steps, dp.pe_w, PROBLEM, meta)
+    soc = dp.soc[:-1]  # the expert's own SoC path: what implied_actions evaluates at
+    out = new_split_buffer()
+    levels = np.linspace(-1.0, 1.0, 81)
+    for k in range(0, steps.n, 3):
+        if steps.p_demand_w[k] <= 0:
+            assert actions[k] == 0.0
+            continue
+        d = np.array([abs(engine_power_of_action(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
+                                                 steps.dt_s[k], soc[k], a, meta["lambda0_g_per_soc"], meta["span"],
+                                                 meta["grid_step_w"], out) - dp.pe_w[k]) for a in levels])
+        first = int(np.flatnonzero(d < d.min() + 1e-6)[0])
+        last = first
+        while last + 1 < len(d) and d[last + 1] <= d.min() + 1e-6:
+            last += 1
+        assert actions[k] == 0.5 * (levels[first] + levels[last]), k
+
+
 def test_agents_store_equivalence_actions_as_asked():
     ddpg = DDPG(DDPGConfig(), 3, 30000.0, 2, equivalence=True)
     request = np.array([-0.7, 0.4])

@@ -22,10 +22,13 @@ per step the a whose argmin comes closest to the expert's power (the middle of t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from hevems_cli.configs.train import ActionKind
+from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import CycleSteps, evaluate_actions
 from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc
 from hevems_cli.model.powertrain import SPLIT_FIELDS
@@ -56,16 +59,36 @@ def _engine_powers(pt, vbar, force, pd, dt, start, length, cyc, k, soc, active, 
 
 @njit(cache=True)
 def _implied(pt, vbar, force, pd, dt, soc, target_w, levels, lam0, span, grid_w, actions):
+    """`engine_power_of_action` at every level, with the model evaluated once per grid power and
+    step instead of once per level (the levels only reprice the same outcomes): the same floating-
+    point operations in the same order as `ecms_engine_power`, so the same argmin, ties included
+    (tests/test_equivalence_action.py compares the two)."""
     out = np.zeros(SPLIT_FIELDS)
+    n = int(math.floor(pt.pe_max_w / grid_w + 1e-9)) + 1
+    if n * grid_w < pt.pe_max_w + 0.5 * grid_w:
+        n += 1  # as in ecms_engine_power: the engine maximum is always a candidate
+    pe_grid, fuel, dsoc = np.empty(n), np.empty(n), np.empty(n)
     for i in range(vbar.shape[0]):
         if pd[i] <= 0.0:
             actions[i] = 0.0  # braking or standstill: every action gives engine off
             continue
+        m = 0  # the feasible grid powers of this step, in increasing order
+        for g in range(n):
+            pe = min(g * grid_w, pt.pe_max_w)
+            ok, nxt, f = K.step_outcome(pt, vbar[i], force[i], pd[i], dt[i], pe, soc[i], out)
+            if ok:
+                pe_grid[m], fuel[m], dsoc[m] = pe, f, nxt - soc[i]
+                m += 1
         best_d, first, last = np.inf, 0, 0
         for j in range(levels.shape[0]):
-            pe = engine_power_of_action(pt, vbar[i], force[i], pd[i], dt[i], soc[i], levels[j], lam0, span,
-                                        grid_w, out)
-            d = abs(pe - target_w[i])
+            a = min(max(levels[j], -1.0), 1.0)
+            lam = lam0 * (1.0 + span * a)
+            best, best_j = -1.0, np.inf
+            for q in range(m):
+                cost = fuel[q] - lam * dsoc[q]
+                if cost < best_j:
+                    best, best_j = pe_grid[q], cost
+            d = abs(max(best, 0.0) - target_w[i])
             if d < best_d - 1e-6:
                 best_d, first, last = d, j, j
             elif d <= best_d + 1e-6 and last == j - 1:
