@@ -187,7 +187,7 @@ def _sensitivity(steps, trains) -> dict:
         for r in rows:
             if r.get("baseline") or (r.get("variant") not in (None, variant)):
                 continue
-            key = f"{r['agent']} trained {'with ' + variant if r.get('variant') else 'nominal'}"
+            key = f"{r['agent']} trained {'on the variant' if r.get('variant') else 'nominal'}"
             res.setdefault(key, []).append(r)
         out[variant] = {k: (aggregate(v, ("pct_of_dp", "soc_final", "cost_vs_dp_pct")) if isinstance(v, list) else v)
                         for k, v in res.items()}
@@ -204,7 +204,7 @@ def collect(steps: list[Step], out: Path, peers_note: str | None = None) -> tupl
     peers_step = _step(steps, "peers")
     peers = read_json(peers_step.dir / "summary.json") if peers_step else {}
     if not peers:
-        peers = {"skipped": peers_note or 'pip install -e ".[peers]"'}
+        peers = {"skipped": 'pip install -e ".[peers]"' if peers_note else "peers.enabled=false"}
     walls = {}
     for s in steps:
         recs = [read_json(j.dir / STEP_FILE) for j in s.jobs]

@@ -95,38 +95,57 @@ def ablations_md(abl: dict) -> list[str]:
         d = None if full is None or m.get("pct_of_dp") is None or k == "full" else m["pct_of_dp"] - full
         lines.append(f"| {'all pieces on' if k == 'full' else k} | {m['n_seeds']} | {_mm(m, 'pct_of_dp')} | "
                      f"{_f(d, '{:+.1f}')} | {_mm(m, 'soc_final', '{:.3f}')} | {_mm(m, 'cost_vs_dp_pct')} |")
+    lines.append("")
     sp = abl.get("full", {}).get("spread", {}).get("pct_of_dp")
     lo, hi = sp if sp else (full, full)
     for k, m in abl.items():
         v = m.get("pct_of_dp")
         if k == "full" or v is None or full is None:
             continue
+        if not sp:
+            lines.append(f"- {k}: {v:.1f} vs {full:.1f} % of DP with every piece on (one seed: no spread "
+                         "to judge the difference against).")
+            continue
         where = "below" if v < lo else "above" if v > hi else "within"
         lines.append(f"- {k}: {v:.1f} % of DP, {where} the range of the agent with every piece on "
-                     f"({lo:.1f}-{hi:.1f} over {abl['full']['n_seeds']} seed(s)).")
+                     f"({lo:.1f}-{hi:.1f} over {abl['full']['n_seeds']} seeds).")
     return lines
 
 
-def sensitivity_md(sens: dict) -> list[str]:
+def sensitivity_md(sens: dict, nominal: dict | None = None) -> list[str]:
+    """Per variant, % of DP of each method; first the nominal model's row (the Table 3 cycle)."""
     if not sens:
         return ["Not run."]
-    cols = list(dict.fromkeys(k for v in sens.values() for k in v if k != "dp"))
+    found = list(dict.fromkeys(k for v in sens.values() for k in v if k != "dp"))
+    cols = [c for c in found if "trained" not in c] + sorted(c for c in found if "nominal" in c) + \
+        sorted(c for c in found if "on the variant" in c)
     lines = ["| variant | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+    if nominal:
+        def nom(c):
+            return (nominal.get(c.split(" trained nominal")[0]) or {}).get("pct_of_dp") if "variant" not in c else None
+        lines.append("| nominal model | " + " | ".join(_f(nom(c)) for c in cols) + " |")
     for var, v in sens.items():
         lines.append(f"| {var} | " + " | ".join(_f((v.get(c) or {}).get("pct_of_dp")) for c in cols) + " |")
     lines.append("\n*% of DP of each method under the variant's model (DP re-solved on it); 'trained nominal' is "
                  "the default-budget policy trained on the nominal model.*")
+    lines.append("")
     for var, v in sens.items():
         order = [c for c in sorted(cols, key=lambda c: -((v.get(c) or {}).get("pct_of_dp") or -1e9))
                  if (v.get(c) or {}).get("pct_of_dp") is not None]
         if order:
             lines.append(f"- {var}: " + " > ".join(order))
+    if "soc_ref07" in sens:
+        lines.append("- With SoC_ref 0.7 and SoC_0 0.6, DP minimises Eq. 10, whose charge-sustaining term pulls "
+                     "the SoC towards 0.7, not the SoC-corrected fuel: a method can score above 100 % of DP there.")
     return lines
 
 
 def peers_md(peers: dict) -> list[str]:
     if "skipped" in peers:
-        return [f"Skipped: Stable-Baselines3 is not installed ({peers['skipped']})."]
+        if "pip install" in peers["skipped"]:
+            return [f"Skipped: Stable-Baselines3 is not installed (`{peers['skipped']}`, then re-run: the "
+                    "finished steps are skipped)."]
+        return [f"Skipped ({peers['skipped']})."]
     rows = peers.get("rows") or []
     lines = [f"`{peers.get('command', 'hev bench peers')}`: cycle {peers.get('cycle')}, {peers.get('episodes')} "
              "episodes each (the same env steps).", "",
@@ -196,7 +215,7 @@ def markdown(res: dict, figs: list[Path], out: Path) -> str:
               "## % of DP on every evaluation cycle", "", *cycles_md(res["cycles"]), "",
               "## Multi-trip (\"human-like\") training, held-out vehicles", "", *multi_trip_md(res["multi_trip"]), "",
               "## Ablations (ddpg_expert, one guidance piece off)", "", *ablations_md(res["ablations"]), "",
-              "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", "", *sensitivity_md(res["sensitivity"]), "",
+              "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", "", *sensitivity_md(res["sensitivity"], res["cycles"].get(res.get("sensitivity_cycle") or "")), "",
               "## Stable-Baselines3 side by side", "", *peers_md(res["peers"]), "",
               "## Figures", "", *[f"- `{f.relative_to(out) if out in f.parents else f}`" for f in figs], ""]
     return "\n".join(lines)
@@ -228,6 +247,7 @@ def write_all(cfg, steps, notes, out: Path, wall_s: float, walls: dict, docs: Pa
     peers_note = next((n for n in notes if n.startswith("peers:")), None)
     res, rows_by_cycle = collect(steps, out, peers_note)
     res["cut"] = notes
+    res["sensitivity_cycle"] = str(cfg.sensitivity.eval_cycle)
     res["provenance"] = _provenance(cfg, out, wall_s, walls)
     figs = write_figures(res, rows_by_cycle, out)
     res["figures"] = [str(f.relative_to(out)) for f in figs]
