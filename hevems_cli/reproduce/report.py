@@ -209,7 +209,13 @@ def markdown(res: dict, figs: list[Path], out: Path) -> str:
     if p["profile"] == "quick":
         lines += ["**Quick profile: a tiny budget (a few episodes, 1 seed) that checks the pipeline end to end. "
                   "Its figures are not results; `make reproduce` runs the full profile.**", ""]
-    lines += ["What the profile cuts:", *[f"- {c}" for c in res["cut"]], "",
+    lines += ["`make reproduce` (`hev experiment reproduce`, profile conf/reproduce.yaml) prints its plan with each "
+              "step's estimated time, runs each step as a `hev` multirun (logs in OUT/logs/, progress in "
+              "OUT/reproduce.log) and resumes after a kill: a job finished with the same arguments is skipped. "
+              "`make reproduce-quick` (conf/reproduce/quick.yaml) is the same pipeline with a tiny budget. "
+              "% of DP = 100 x DP's SoC-corrected fuel / the method's (docs/eval.md); Eq. 10 cost vs DP = "
+              "100 x (cost / DP's cost - 1) on the same cycle, the charge-sustaining term included.", "",
+              "What the profile cuts:", *[f"- {c}" for c in res["cut"]], "",
               "## Table 3", "", *table3_md(res["methods"], res["table3_cycle"]), "",
               "For context: " + LIAN_2020 + ".", "", "Readings:", *readings(res), "",
               "## % of DP on every evaluation cycle", "", *cycles_md(res["cycles"]), "",
