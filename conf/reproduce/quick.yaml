@@ -23,13 +23,18 @@ ablations:
 # dql here: ddpg_expert computes its expert's actions first (~40 s a job on the loaded machine)
 sensitivity:
   agents: [dql]
-  variants: [voc150, soc_ref07, mass_p10]
+  variants: [voc150, soc_ref07]  # the seed's two inconsistencies; mass +/-10 % in the full profile
 multi_trip:
   agents: [ddpg_expert]
   seeds: [0]
   overrides: [train.episodes=4]
-  max_heldout: 3
+  max_heldout: 2
   max_train_trips: 4
 peers:
   quick: true
 write_docs: false
+# the estimate on the coarse grids above (measured: one quick run at load ~5, 3 other sessions)
+cost:
+  dp_s: 10
+  eval_cycle_s: 20
+  trip_cache_s: 5

@@ -223,7 +223,8 @@ def markdown(res: dict, figs: list[Path], out: Path) -> str:
               "## Ablations (ddpg_expert, one guidance piece off)", "", *ablations_md(res["ablations"]), "",
               "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", "", *sensitivity_md(res["sensitivity"], res["cycles"].get(res.get("sensitivity_cycle") or "")), "",
               "## Stable-Baselines3 side by side", "", *peers_md(res["peers"]), "",
-              "## Figures", "", *[f"- `{f.relative_to(out) if out in f.parents else f}`" for f in figs], ""]
+              "## Figures", "", "PNG files written by the run (not in the repository; the command above makes them):", "",
+              *[f"- `{f}`" for f in figs], ""]
     return "\n".join(lines)
 
 
