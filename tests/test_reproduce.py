@@ -151,7 +151,7 @@ def test_plan_only_prints_the_estimate_and_runs_nothing(tmp_path, capsys):
 
 
 def test_multi_trip_compares_each_held_out_trip_by_training_set(tmp_path):
-    cfg = load_profile("quick", ["peers.enabled=false", "sensitivity.enabled=false"])
+    cfg = load_profile("quick", ["peers.enabled=false", "sensitivity.enabled=false", "multi_trip.max_heldout=3"])
     steps, _ = build_plan(cfg, tmp_path / "out")
     by = {s.name: s for s in steps}
     if "eval_multitrip" not in by:
@@ -172,7 +172,7 @@ def test_multi_trip_compares_each_held_out_trip_by_training_set(tmp_path):
     res, _ = collect(steps, tmp_path / "out")
     mt = res["multi_trip"]
     agent = multi.values["agent"]
-    assert set(mt["per_trip"]) == set(ev.labels and [j.values["cycle.trip_id"] for j in ev.jobs])
+    assert len(ev.jobs) == 3 and set(mt["per_trip"]) == {j.values["cycle.trip_id"] for j in ev.jobs}
     assert mt["multi_trip_vs_cycle1"][agent] == {"trips_multi_trip_better": len(ev.jobs) - 1, "trips": len(ev.jobs),
                                                  "median_difference_pct_points": 5.0}
     s = mt["summary"][f"{agent}|cycle1"]
