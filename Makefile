@@ -24,7 +24,14 @@ demo: $(STAMP)
 # outputs/reproduce/{results.md,results.json,figures/}, docs/results.md, everything logged to
 # outputs/reproduce/reproduce.log. Re-run after a kill to resume. In the background:
 #   nohup make reproduce > /dev/null 2>&1 &   then   tail -f outputs/reproduce/reproduce.log
-reproduce: $(STAMP)
+# the peer library (Stable-Baselines3, the `peers` extra) is installed for the side-by-side table;
+# `hev` itself never imports it
+PEERS_STAMP := $(VENV)/.installed-peers
+$(PEERS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e ".[peers]"
+	touch $(PEERS_STAMP)
+
+reproduce: $(PEERS_STAMP)
 	$(BIN)/hev experiment reproduce
 
 # the same pipeline with a tiny budget (< 10 min): outputs/reproduce-quick/
