@@ -19,13 +19,16 @@ from __future__ import annotations
 import difflib
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
 import pyarrow.parquet as pq
 from omegaconf import OmegaConf
 
 from hevems_cli.errors import InputError
 from hevems_cli.paths import CONF_DIR, resolve_input
+
+if TYPE_CHECKING:  # imported where a table is read: `hev dp` never needs pandas (~0.3 s CPU)
+    import pandas as pd
 
 CATALOG = "catalog.parquet"
 MANIFEST = "manifest.json"
@@ -68,6 +71,8 @@ def trip_path(root: Path, trip_id: str) -> Path:
 
 def catalog_frame(rows: list[dict]) -> pd.DataFrame:
     """catalog.parquet's table from catalog rows (exactly the columns of CATALOG_COLUMNS)."""
+    import pandas as pd  # lazy: see TYPE_CHECKING above
+
     for r in rows:
         if set(r) != set(CATALOG_COLUMNS):
             raise ValueError(f"catalog row columns {sorted(set(r) ^ set(CATALOG_COLUMNS))} differ from the layout")
@@ -99,6 +104,8 @@ def row_from_metadata(path: Path) -> dict:
 
 def read_catalog_file(path: Path) -> pd.DataFrame:
     """catalog.parquet itself; a corrupt one is a one-line error that says how to rebuild it."""
+    import pandas as pd  # lazy: see TYPE_CHECKING above
+
     try:
         return pd.read_parquet(path)
     except Exception as exc:
@@ -132,6 +139,8 @@ def find_trip(catalog_dir: str | Path, trip_id: str) -> Path:
 
 def read_trip_file(path: Path, columns: list[str] | None = None) -> pd.DataFrame:
     """A trip file's table; a corrupt file is a one-line error naming it."""
+    import pandas as pd  # lazy: see TYPE_CHECKING above
+
     try:
         return pd.read_parquet(path, columns=columns)
     except Exception as exc:

@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from hevems_cli import catalog
 from hevems_cli.errors import InputError
+from hevems_cli.numcsv import read_numeric_csv
 from hevems_cli.paths import DATA_DIR, resolve_input
 
 STANDARD_DIR = DATA_DIR / "cycles" / "standard"
@@ -103,21 +103,22 @@ class Cycle:
         if not p.exists():
             raise InputError(f"{path}: no such cycle file")
         try:
-            df = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p, comment="#")
+            df = _read_table(p)  # a DataFrame, or a dict of columns for a plain numeric CSV
         except Exception as exc:  # any reader failure is a bad file, reported in one line
             raise InputError(f"{p}: cannot read as a cycle ({type(exc).__name__}: {exc})") from exc
-        if "time_s" not in df.columns:
-            raise InputError(f"{p}: missing column 'time_s' (has {list(df.columns)[:6]})")
-        if "speed_mps" in df.columns:
-            v = df["speed_mps"].to_numpy(float)
-        elif "speed_kmh" in df.columns:
-            v = df["speed_kmh"].to_numpy(float) / 3.6
-        elif "speed_mph" in df.columns:
-            v = df["speed_mph"].to_numpy(float) * MPH
+        columns = list(df)
+        if "time_s" not in columns:
+            raise InputError(f"{p}: missing column 'time_s' (has {columns[:6]})")
+        if "speed_mps" in columns:
+            v = np.asarray(df["speed_mps"], dtype=float)
+        elif "speed_kmh" in columns:
+            v = np.asarray(df["speed_kmh"], dtype=float) / 3.6
+        elif "speed_mph" in columns:
+            v = np.asarray(df["speed_mph"], dtype=float) * MPH
         else:
             raise InputError(f"{p}: missing a speed column (speed_mps, speed_kmh or speed_mph)")
         meta = catalog.read_metadata(p) if p.suffix == ".parquet" else {}
-        return cls(name or p.stem, df["time_s"].to_numpy(float), v, source=str(p), metadata=meta)
+        return cls(name or p.stem, np.asarray(df["time_s"], dtype=float), v, source=str(p), metadata=meta)
 
     @classmethod
     def standard(cls, name: str) -> Cycle:
@@ -125,6 +126,19 @@ class Cycle:
         if not path.exists():
             raise InputError(f"cycle '{name}': not a shipped standard cycle (have: {', '.join(standard_names())})")
         return cls.from_file(path, name)
+
+
+def _read_table(p: Path):
+    """A plain numeric CSV (every shipped cycle) as {column: array} without pandas (its import is
+    ~0.3 s CPU of a ~1.5 s `hev dp`: hevems_cli/numcsv.py); Parquet and any other CSV through pandas."""
+    if p.suffix != ".parquet":
+        plain = read_numeric_csv(p, comment="#")
+        if plain is not None:
+            header, data = plain
+            return {name: np.ascontiguousarray(data[:, i]) for i, name in enumerate(header)}
+    import pandas as pd  # lazy: see above
+
+    return pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p, comment="#")
 
 
 def standard_names() -> list[str]:

@@ -7,10 +7,14 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
+import numpy as np
+
+if TYPE_CHECKING:  # pandas is imported where a DataFrame is written: ~0.3 s of CPU `hev dp` does without
+    import pandas as pd
 
 
 def _umask() -> int:
@@ -57,14 +61,53 @@ def write_json_atomic(path: Path, obj) -> Path:
     return atomic_write(path, lambda p: p.write_text(json.dumps(_clean(obj), indent=2, sort_keys=False) + "\n"))
 
 
-def write_parquet_atomic(df: pd.DataFrame, path: Path, metadata: dict | None = None, **options) -> Path:
+# numpy dtype -> pandas' name for it in the b"pandas" schema metadata (pyarrow.pandas_compat)
+_PANDAS_TYPES = {np.dtype(np.float64): "float64", np.dtype(np.int64): "int64", np.dtype(np.bool_): "bool"}
+
+
+def _pandas_version() -> str:
+    import sys
+    from importlib.metadata import version
+
+    pd_mod = sys.modules.get("pandas")
+    return pd_mod.__version__ if pd_mod is not None else version("pandas")
+
+
+def _table_from_columns(columns: Mapping[str, np.ndarray]):
+    """The Arrow table `pa.Table.from_pandas(pd.DataFrame(columns), preserve_index=False)` makes,
+    b"pandas" metadata included (so the file is the same, byte for byte: tests/test_startup.py),
+    for float64 / int64 / bool columns, without importing pandas; None for other dtypes."""
+    import pyarrow as pa
+
+    arrays = {str(k): np.ascontiguousarray(v) for k, v in columns.items()}
+    if any(a.ndim != 1 or a.dtype not in _PANDAS_TYPES for a in arrays.values()):
+        return None
+    meta = {"index_columns": [], "column_indexes": [],
+            "columns": [{"name": k, "field_name": k, "pandas_type": _PANDAS_TYPES[a.dtype],
+                         "numpy_type": str(a.dtype), "metadata": None} for k, a in arrays.items()],
+            "attributes": {}, "creator": {"library": "pyarrow", "version": pa.__version__},
+            "pandas_version": _pandas_version()}
+    table = pa.table(arrays)
+    return table.replace_schema_metadata({b"pandas": json.dumps(meta).encode("utf8")})
+
+
+def write_parquet_atomic(df: pd.DataFrame | Mapping[str, np.ndarray], path: Path, metadata: dict | None = None,
+                         **options) -> Path:
     """Parquet with units in column names and provenance in the file's key-value metadata.
 
-    `options` go to `pyarrow.parquet.write_table` (e.g. compression="zstd")."""
+    `df`: a DataFrame, or a mapping of column name -> 1-D array (written without pandas, the same
+    file as its DataFrame would give). `options` go to `pyarrow.parquet.write_table` (e.g.
+    compression="zstd")."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_pandas(df, preserve_index=False)
+    table = _table_from_columns(df) if isinstance(df, Mapping) else None
+    if table is None:
+        if isinstance(df, Mapping):
+            import pandas as pd
+
+            df = pd.DataFrame(df)
+        table = pa.Table.from_pandas(df, preserve_index=False)
     if metadata:
         meta = dict(table.schema.metadata or {})
         meta.update({str(k).encode(): str(v).encode() for k, v in metadata.items()})

@@ -19,7 +19,7 @@ from hevems_cli.tracking import StageRun
 PENDING_NOTE = "drawn by the tracking recorder after the command returns (tracking.wait_recorded)"
 
 
-def _figures(run: StageRun, trajectory, trajectory_path: Path, out_dir: Path, name: str) -> list[str]:
+def _figures(run: StageRun, res, trajectory_path: Path, out_dir: Path, name: str) -> list[str]:
     """soc.png and power_split.png of the DP trajectory, logged under plots/; returns the names of
     those left to the recorder."""
     figures = [("soc", out_dir / "soc.png", f"DP SoC on {name}"),
@@ -31,7 +31,7 @@ def _figures(run: StageRun, trajectory, trajectory_path: Path, out_dir: Path, na
     from hevems_cli.plots import FIGURES  # matplotlib: see above
 
     for plot, png, title in figures:
-        run.log_artifact(FIGURES[plot]({"DP": trajectory}, png, title), "plots")
+        run.log_artifact(FIGURES[plot]({"DP": res.trajectory}, png, title), "plots")
     return []
 
 
@@ -65,12 +65,12 @@ def run(cfg: DPConfig, out_dir: Path, run: StageRun) -> dict:
             "model_hash": model_hash(cfg.vehicle), "cycle_hash": cycle.content_hash(),
             "terminal": res.terminal, "soc_points": res.soc_points, "action_points": res.action_points,
             "dp_cache_key": res.cache_key or ""}
-    path = write_parquet_atomic(res.trajectory, out_dir / "trajectory.parquet", meta)
+    path = write_parquet_atomic(res.columns, out_dir / "trajectory.parquet", meta)  # no pandas: DPResult
     run.input_hash("cycle", meta["cycle_hash"])
     run.input_hash("model", meta["model_hash"])
     run.set_tags({"dp.cache_key": res.cache_key or "", "dp.cache_hit": res.cache_hit})
     run.log_artifact(path)
-    pending = _figures(run, res.trajectory, path, out_dir, cycle.name) if cfg.dp.plots else []
+    pending = _figures(run, res, path, out_dir, cycle.name) if cfg.dp.plots else []
     summary = {"cycle": cycle.name, "vehicle": cfg.vehicle.name, **res.summary()}
     if pending:
         summary["figures_pending"] = f"{', '.join(pending)}: {PENDING_NOTE}"

@@ -42,7 +42,6 @@ from hevems_cli.errors import HevError, StageInterrupted
 from hevems_cli.io import write_json_atomic
 from hevems_cli.paths import CONF_DIR
 
-register_configs()
 log = logging.getLogger("hev")
 JOB_STATUS = "job_status.json"  # written by every multirun job: what SweepOutcome counts
 EXIT_BAD_INPUT = 2
@@ -318,6 +317,7 @@ def run_hydra(stage: str, args: list[str]) -> None:
     multirun = bool(flags & MULTIRUN_FLAGS)
     if not flags and run_single(stage, args):
         return
+    register_configs()  # every schema: Hydra's own flags (--cfg, --help) and multirun jobs see them all
     if not flags & FLAGS_FOR_HYDRA:
         overrides = [a for a in args if not a.startswith("-")]
         try:
@@ -343,6 +343,7 @@ def run_single(stage: str, overrides: list[str]) -> bool:
     nothing run, when an override sets `hydra.mode`: the caller then goes through `@hydra.main`."""
     if any(o.lstrip("+~").startswith("hydra.mode") for o in overrides):
         return False
+    register_configs((stage,))  # this stage's schema only: the others cost ~0.1 s and are not used
     version.setbase("1.3")
     app = Hydra.create_main_hydra2(task_name=stage, config_search_path=create_config_search_path(str(CONF_DIR)))
     try:

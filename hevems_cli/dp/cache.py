@@ -19,8 +19,8 @@ from dataclasses import asdict, fields, is_dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from omegaconf import OmegaConf
+from pyarrow.lib import ArrowException
 
 from hevems_cli.cycles import Cycle, load_cycle
 from hevems_cli.dp.problem import make_terminal
@@ -34,7 +34,7 @@ _SOURCE_DIRS = (Path(__file__).parent, Path(__file__).parent.parent / "model")
 GRID_FIELDS = ("soc_min", "soc_max", "soc_step", "pe_step_w", "pe_max_w")
 COST_FIELDS = ("soc_initial", "soc_ref", "delta", "trace_miss")
 # the DPResult fields stored in result.json (everything but the arrays and the trajectory)
-_SCALARS = [f.name for f in fields(DPResult) if f.name not in ("trajectory", "pe_w", "soc", "value", "knots")]
+_SCALARS = [f.name for f in fields(DPResult) if f.name not in ("columns", "pe_w", "soc", "value", "knots")]
 
 
 def _as_dict(obj) -> dict:
@@ -75,14 +75,22 @@ def _load(folder: Path, key: str) -> DPResult | None:
     try:
         meta = json.loads((folder / "result.json").read_text())
         arrays = np.load(folder / "arrays.npz")
-        traj = pd.read_parquet(folder / "trajectory.parquet")
-        result = DPResult(trajectory=traj, pe_w=arrays["pe_w"], soc=arrays["soc"],
+        columns = _read_columns(folder / "trajectory.parquet")
+        result = DPResult(columns=columns, pe_w=arrays["pe_w"], soc=arrays["soc"],
                           **{k: meta[k] for k in _SCALARS if k in meta})
-    except (OSError, ValueError, KeyError, TypeError):  # missing or damaged entry: recompute it
+    except (OSError, ValueError, KeyError, TypeError, ArrowException):  # missing or damaged entry: recompute it
         return None
     result.cache_hit = True
     result.cache_key = key
     return result
+
+
+def _read_columns(path: Path) -> dict[str, np.ndarray]:
+    """trajectory.parquet as {column: array}, without pandas (what `DPResult.columns` holds)."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    return {name: table.column(name).to_numpy() for name in table.column_names}
 
 
 def _store(folder: Path, key: str, result: DPResult) -> None:
@@ -90,7 +98,7 @@ def _store(folder: Path, key: str, result: DPResult) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=folder.parent))
     os.chmod(tmp, 0o755)  # mkdtemp makes it private; the cache is shared by every stage
     try:
-        write_parquet_atomic(result.trajectory, tmp / "trajectory.parquet", {"dp_cache_key": key})
+        write_parquet_atomic(result.columns, tmp / "trajectory.parquet", {"dp_cache_key": key})
         np.savez(tmp / "arrays.npz", pe_w=result.pe_w, soc=result.soc)
         meta = {k: getattr(result, k) for k in _SCALARS}
         meta["cache_hit"] = False

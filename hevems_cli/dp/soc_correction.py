@@ -33,9 +33,9 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.cache import cache_key
@@ -44,6 +44,9 @@ from hevems_cli.errors import HevError
 from hevems_cli.io import write_json_atomic
 from hevems_cli.model.api import CycleSteps
 from hevems_cli.model.powertrain import Powertrain
+
+if TYPE_CHECKING:  # imported where a table is built: `hev dp` runs without pandas (~0.3 s CPU)
+    import pandas as pd
 
 METHODS = ("dp", "equivalence")
 DEFAULT_ETA = 0.30  # engine-to-battery conversion efficiency of the equivalence method
@@ -161,6 +164,8 @@ def _curve_cache_path(cache_dir, vehicle_cfg, cycle: Cycle, problem, dp_cfg, tar
 def _read_table(path: Path) -> pd.DataFrame | None:
     try:
         columns = json.loads(path.read_text())["table"]
+        import pandas as pd  # lazy: see TYPE_CHECKING above
+
         df = pd.DataFrame(columns)
         df["feasible"] = df["feasible"].astype(bool)
         return df.astype({c: float for c in df.columns if c != "feasible"})

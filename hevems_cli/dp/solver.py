@@ -8,13 +8,14 @@ on the same tables (the exact SoC correction used by evaluation).
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
-import pandas as pd
 from tqdm import tqdm
 
 from hevems_cli.configs.dp import DPKernel
@@ -22,8 +23,11 @@ from hevems_cli.dp.kernel import JKL, JKU, KL, KNOT_EPS, KU, backward_numba, for
 from hevems_cli.dp.problem import Grid, Terminal, build_tables, check_problem, make_grid, make_terminal
 from hevems_cli.dp.reference import backward_numpy
 from hevems_cli.errors import HevError
-from hevems_cli.model.api import CycleSteps, evaluate_actions, trajectory_figures
+from hevems_cli.model.api import CycleSteps, column_sum, evaluate_actions_columns, trajectory_figures
 from hevems_cli.model.powertrain import Powertrain
+
+if TYPE_CHECKING:  # `DPResult.trajectory` builds its DataFrame on first use: `hev dp` never imports pandas
+    import pandas as pd
 
 KERNELS = tuple(k.value for k in DPKernel)
 DEFAULT_FUEL_DENSITY_KGPL = 0.74
@@ -37,9 +41,13 @@ def show_progress(configured: bool) -> bool:
 
 @dataclass
 class DPResult:
-    """The DP optimum on one cycle (ARCHITECTURE.md: trajectory, pe_w, soc, figures, cost_total, kernel_s)."""
+    """The DP optimum on one cycle (ARCHITECTURE.md: trajectory, pe_w, soc, figures, cost_total, kernel_s).
 
-    trajectory: pd.DataFrame  # TRAJECTORY_COLUMNS, from model.api.evaluate_actions
+    `columns` is the trajectory as {TRAJECTORY_COLUMNS name: array} (model.api.evaluate_actions_columns);
+    `trajectory` the same as a DataFrame, made on first use (pandas costs ~0.3 s CPU to import, which
+    `hev dp` saves by writing `columns`)."""
+
+    columns: dict  # TRAJECTORY_COLUMNS -> 1-D array
     pe_w: np.ndarray  # [N] optimal engine power per step
     soc: np.ndarray  # [N + 1]
     figures: dict  # model.api.trajectory_figures
@@ -65,12 +73,18 @@ class DPResult:
     value: np.ndarray | None = field(default=None, repr=False)  # J [N + 1, S] when asked for
     knots: np.ndarray | None = field(default=None, repr=False)  # [N + 1, 4] boundary knots, with value
 
+    @functools.cached_property
+    def trajectory(self) -> pd.DataFrame:
+        import pandas as pd  # lazy: see the class docstring
+
+        return pd.DataFrame(self.columns)
+
     def summary(self) -> dict:
         """The flat figures `hev dp` writes to summary.json."""
         return {
             **{k: v for k, v in self.figures.items() if k != "cost_total"},
             "cost_total": self.cost_total,
-            "cost_running": float(self.trajectory["cost"].sum()),
+            "cost_running": column_sum(self.columns["cost"]),
             "terminal_cost": self.terminal_cost,
             "cost_to_go_predicted": self.cost_to_go_s,
             "terminal": self.terminal,
@@ -187,8 +201,8 @@ class Solver:
                 "relax dp.terminal/dp.terminal_tol or refine the grids"
             )
         pe = g.pe_w[jsel]
-        traj = evaluate_actions(pt, self.steps, pe, soc0, float(p.soc_ref), float(p.delta))
-        model_soc = np.concatenate([[soc0], traj["soc_next"].to_numpy()])
+        traj = evaluate_actions_columns(pt, self.steps, pe, soc0, float(p.soc_ref), float(p.delta))
+        model_soc = np.concatenate([[soc0], traj["soc_next"]])
         if not np.allclose(model_soc, socs, rtol=0.0, atol=1e-12) or not traj["feasible"].all():
             # the forward pass and the model disagree: a bug, never a user error
             raise RuntimeError("DP forward pass and model.api.evaluate_actions disagree on the trajectory")
@@ -196,8 +210,8 @@ class Solver:
         phi = float(terminal.cost(model_soc[-1]))
         n, s, a = t.n, g.s, g.a
         return DPResult(
-            trajectory=traj, pe_w=traj["p_engine_w"].to_numpy(), soc=model_soc, figures=figures,
-            cost_total=float(traj["cost"].sum()) + phi, kernel_s=t2 - t0, backward_s=t1 - t0,
+            columns=traj, pe_w=traj["p_engine_w"], soc=model_soc, figures=figures,
+            cost_total=column_sum(traj["cost"]) + phi, kernel_s=t2 - t0, backward_s=t1 - t0,
             forward_s=t2 - t1, tables_s=t.build_s, cost_to_go_s=j0, terminal_cost=phi,
             terminal=terminal.describe(), soc_points=s, action_points=a, steps=n, evaluations=n * s * a,
             evaluations_feasible=t.evaluations * s, extra_actions=g.extra_actions, forward_fallbacks=int(fallbacks),
@@ -239,5 +253,7 @@ def fuel_vs_final_soc(pt: Powertrain, steps: CycleSteps, problem, dp_cfg, soc_fi
         rows.append({"soc_target": target, "soc_final": r.figures["soc_final"], "fuel_g": r.figures["fuel_g"],
                      "fuel_l_per_100km": r.figures["fuel_l_per_100km"], "cost_total": r.cost_total,
                      "kernel_s": r.kernel_s, "feasible": True})
+    import pandas as pd  # lazy: see DPResult
+
     return pd.DataFrame(rows)
 

@@ -24,12 +24,14 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import pandas as pd
 
 from hevems_cli.errors import InputError
+
+if TYPE_CHECKING:  # imported where a table is built: `hev dp` runs without pandas (~0.3 s CPU)
+    import pandas as pd
 
 RPM = 2.0 * np.pi / 60.0
 LBFT_NM = 1.356  # lbft2Nm in FC_PRIUS_JPN.m
@@ -80,6 +82,8 @@ def read_table(path: Path) -> pd.DataFrame:
     """A CSV with leading comment lines ('#' or '"#'); header = the first other line."""
     lines = Path(path).read_text().splitlines()
     body = [ln for ln in lines if not ln.lstrip('"').startswith("#")]
+    import pandas as pd  # lazy: see TYPE_CHECKING above
+
     return pd.read_csv(io.StringIO("\n".join(body)))
 
 
@@ -248,6 +252,8 @@ def machine_max_torque(maps: Path, file: str, step_rpm: float) -> np.ndarray:
 def battery_table(path: Path, module_num: float) -> pd.DataFrame:
     """Pack V_oc(SoC), R_dis(SoC), R_chg(SoC): `module_num` modules in series (V and R x N)."""
     df = read_table(path)
+    import pandas as pd  # lazy: see TYPE_CHECKING above
+
     pack = pd.DataFrame({
         "SoC": df["SoC"].to_numpy(float),
         "Voc_V": df["Voc_V_module"].to_numpy(float) * module_num,

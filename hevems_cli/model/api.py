@@ -7,10 +7,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from numba import njit
 
 from hevems_cli import metrics
@@ -18,6 +19,9 @@ from hevems_cli.cycles import Cycle
 from hevems_cli.errors import InfeasibleCycleError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.powertrain import Powertrain
+
+if TYPE_CHECKING:  # a DataFrame is built on request: `hev dp` runs without pandas (~0.3 s CPU)
+    import pandas as pd
 
 # grid used to decide whether any action can serve a step, and to project infeasible actions
 FEASIBILITY_GRID_W = 250.0
@@ -165,30 +169,38 @@ def _evaluate_fixed(pt, vbar, force, pd_, dt, pe, soc0, soc_ref, delta, grid):
     return rec
 
 
+def trajectory_columns(steps: CycleSteps, requested: np.ndarray, rec: np.ndarray) -> dict[str, np.ndarray]:
+    """The trajectory as {TRAJECTORY_COLUMNS name: 1-D array}, in that order (what `_frame` holds)."""
+    cols = {"time_s": steps.time_s, "speed_mps": steps.vbar_mps, "accel_mps2": steps.accel_mps2,
+            "p_demand_w": steps.p_demand_w, "p_engine_requested_w": requested}
+    cols = {k: np.array(v) for k, v in cols.items()}  # copies, as a DataFrame holds
+    for i, c in enumerate(TRAJECTORY_COLUMNS[5:-1]):
+        cols[c] = np.ascontiguousarray(rec[:, i])
+    cols["feasible"] = np.isfinite(cols["cost"])
+    return cols
+
+
 def _frame(steps: CycleSteps, requested: np.ndarray, rec: np.ndarray) -> pd.DataFrame:
-    df = pd.DataFrame(
-        {
-            "time_s": steps.time_s,
-            "speed_mps": steps.vbar_mps,
-            "accel_mps2": steps.accel_mps2,
-            "p_demand_w": steps.p_demand_w,
-            "p_engine_requested_w": requested,
-        }
-    )
-    names = TRAJECTORY_COLUMNS[5:-1]
-    for i, c in enumerate(names):
-        df[c] = rec[:, i]
-    df["feasible"] = np.isfinite(df["cost"].to_numpy())
-    return df
+    import pandas as pd  # lazy: see TYPE_CHECKING above
+
+    return pd.DataFrame(trajectory_columns(steps, requested, rec))
+
+
+def evaluate_actions_columns(pt: Powertrain, steps: CycleSteps, pe_w: np.ndarray, soc0: float, soc_ref: float,
+                             delta: float) -> dict[str, np.ndarray]:
+    """`evaluate_actions` as {column: array} (no DataFrame, no pandas)."""
+    pe = np.ascontiguousarray(pe_w, dtype=float)
+    rec = _evaluate_fixed(pt, steps.vbar_mps, steps.force_n, steps.p_demand_w, steps.dt_s, pe,
+                          float(soc0), float(soc_ref), float(delta), PROJECTION_GRID_W)
+    return trajectory_columns(steps, pe, rec)
 
 
 def evaluate_actions(pt: Powertrain, steps: CycleSteps, pe_w: np.ndarray, soc0: float, soc_ref: float,
                      delta: float) -> pd.DataFrame:
     """Apply a fixed engine-power sequence (projected to feasibility step by step)."""
-    pe = np.ascontiguousarray(pe_w, dtype=float)
-    rec = _evaluate_fixed(pt, steps.vbar_mps, steps.force_n, steps.p_demand_w, steps.dt_s, pe,
-                          float(soc0), float(soc_ref), float(delta), PROJECTION_GRID_W)
-    return _frame(steps, pe, rec)
+    import pandas as pd  # lazy: see TYPE_CHECKING above
+
+    return pd.DataFrame(evaluate_actions_columns(pt, steps, pe_w, soc0, soc_ref, delta))
 
 
 def rollout(pt: Powertrain, steps: CycleSteps, policy, soc0: float, soc_ref: float, delta: float) -> pd.DataFrame:
@@ -211,17 +223,25 @@ def rollout(pt: Powertrain, steps: CycleSteps, policy, soc0: float, soc_ref: flo
     return _frame(steps, requested, rec)
 
 
-def trajectory_figures(df: pd.DataFrame, distance_m: float, fuel_density_kgpl: float) -> dict:
-    """Headline figures of a trajectory: fuel g, L/100 km, US MPG, final SoC, cost."""
-    fuel_g = float(df["fuel_g"].sum())
+def column_sum(values) -> float:
+    """A column's sum as pandas' `Series.sum()` gives it (NaN skipped, numpy's summation), for a
+    Series or an array alike."""
+    return float(np.nansum(np.asarray(values)))
+
+
+def trajectory_figures(df: pd.DataFrame | Mapping[str, np.ndarray], distance_m: float,
+                       fuel_density_kgpl: float) -> dict:
+    """Headline figures of a trajectory (a DataFrame or {column: array}): fuel g, L/100 km, US MPG,
+    final SoC, cost."""
+    fuel_g = column_sum(df["fuel_g"])
     dist_km = distance_m / 1000.0
     l_per_100km = metrics.l_per_100km(fuel_g, dist_km, fuel_density_kgpl)
     return {
         "fuel_g": fuel_g,
         "fuel_l_per_100km": l_per_100km,
         "mpg": metrics.mpg(l_per_100km),
-        "soc_final": float(df["soc_next"].iloc[-1]),
-        "cost_total": float(df["cost"].sum()),
+        "soc_final": float(np.asarray(df["soc_next"])[-1]),
+        "cost_total": column_sum(df["cost"]),
         "distance_km": dist_km,
-        "infeasible_steps": int((~df["feasible"]).sum()),
+        "infeasible_steps": int((~np.asarray(df["feasible"])).sum()),
     }

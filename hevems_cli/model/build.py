@@ -14,13 +14,13 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from omegaconf import OmegaConf
 
 from hevems_cli.configs.common import BatteryModel, MapFormat, VehicleConfig
 from hevems_cli.errors import InputError
 from hevems_cli.model import advisor_maps
 from hevems_cli.model.powertrain import Powertrain
+from hevems_cli.numcsv import read_numeric_csv
 from hevems_cli.paths import resolve_input
 
 RPM = 2.0 * np.pi / 60.0
@@ -33,12 +33,23 @@ def _uniform(axis: np.ndarray, what: str) -> tuple[float, float]:
     return float(axis[0]), float(d[0])
 
 
+def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    """(header, float rows) of a map CSV: the shipped ones without pandas (hevems_cli/numcsv.py:
+    ~0.3 s of CPU that `hev dp` saves), any other through `pandas.read_csv` as before."""
+    plain = read_numeric_csv(path)
+    if plain is not None:
+        return plain
+    import pandas as pd  # lazy: see above
+
+    df = pd.read_csv(path)
+    return [str(c) for c in df.columns], df.to_numpy(float)
+
+
 def _read_map(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A 2-D map CSV: first column = row axis, header (after the corner cell) = column axis."""
-    df = pd.read_csv(path)
-    cols = np.array([float(c) for c in df.columns[1:]])
-    rows = df.iloc[:, 0].to_numpy(float)
-    return rows, cols, df.iloc[:, 1:].to_numpy(float)
+    header, data = _read_csv(path)
+    cols = np.array([float(c) for c in header[1:]])
+    return np.ascontiguousarray(data[:, 0]), cols, np.ascontiguousarray(data[:, 1:])
 
 
 def _engine_tmax(maps: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -80,7 +91,9 @@ def optimal_operating_line(
     speeds = np.arange(n_min_rpm, n_max_rpm + 1e-9, speed_step_rpm) * RPM
     torque = powers[:, None] / speeds[None, :]
     tmax = np.minimum(tmax_fn(speeds), bsfc_t[-1])
-    fuel = bilinear(bsfc_w, bsfc_t, bsfc, np.broadcast_to(speeds, torque.shape), torque)
+    # speeds as one row, broadcast inside `bilinear`: the speed axis' index and weight are computed
+    # once per speed instead of once per (power, speed) pair (same per-element arithmetic, same bits)
+    fuel = bilinear(bsfc_w, bsfc_t, bsfc, speeds[None, :], torque)
     fuel = fuel * powers[:, None] / 3.6e6
     fuel = np.where(torque <= tmax[None, :] + 1e-12, fuel, np.inf)
     best = np.argmin(fuel, axis=1)
@@ -107,12 +120,15 @@ def _battery_table(cfg: VehicleConfig, maps: Path):
             bt = advisor_maps.battery_table(maps / cfg.battery_table_file,
                                             advisor_maps.scalar(maps, "ess_module_num"))
         else:
-            bt = pd.read_csv(maps / cfg.battery_table_file)
+            header, data = _read_csv(maps / cfg.battery_table_file)
+            bt = {name: np.ascontiguousarray(data[:, i]) for i, name in enumerate(header)}
     except FileNotFoundError as exc:
         raise InputError(f"vehicle.maps_dir '{cfg.maps_dir}': missing map file {exc.filename}") from exc
-    bs0, bds = _uniform(bt["SoC"].to_numpy(float), "battery SoC axis")
-    return (bs0, bds, bt["Voc_V"].to_numpy(float), bt["R_discharge_ohm"].to_numpy(float),
-            bt["R_charge_ohm"].to_numpy(float))
+    def column(name: str) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(bt[name], dtype=float))
+
+    bs0, bds = _uniform(column("SoC"), "battery SoC axis")
+    return bs0, bds, column("Voc_V"), column("R_discharge_ohm"), column("R_charge_ohm")
 
 
 @functools.lru_cache(maxsize=16)
@@ -134,8 +150,8 @@ def _build_cached(cfg_json: str) -> Powertrain:
         else:
             n_axis, t_axis, bsfc = _read_map(maps / "engine_bsfc_map_gpkWh.csv")
             tw, tmax = _engine_tmax(maps)
-            g1 = pd.read_csv(maps / "generator_MG1_max_torque.csv").to_numpy(float)
-            m2 = pd.read_csv(maps / "motor_MG2_max_torque.csv").to_numpy(float)
+            g1 = _read_csv(maps / "generator_MG1_max_torque.csv")[1]
+            m2 = _read_csv(maps / "motor_MG2_max_torque.csv")[1]
             e1n, e1t, e1 = _read_map(maps / "generator_MG1_eta_quarter_map.csv")
             e2n, e2t, e2 = _read_map(maps / "motor_MG2_eta_quarter_map.csv")
         w_axis = n_axis * RPM
