@@ -73,21 +73,33 @@ def _pandas_version() -> str:
     return pd_mod.__version__ if pd_mod is not None else version("pandas")
 
 
+def _arrow_array(a: np.ndarray):
+    """A numpy column as an Arrow array, built from its buffers: `pa.array` (and `pa.table`) would
+    import pandas to check the argument's type."""
+    import pyarrow as pa
+
+    if a.dtype == np.bool_:
+        return pa.Array.from_buffers(pa.bool_(), len(a), [None, pa.py_buffer(np.packbits(a, bitorder="little"))])
+    return pa.Array.from_buffers(pa.from_numpy_dtype(a.dtype), len(a), [None, pa.py_buffer(a)])
+
+
 def _table_from_columns(columns: Mapping[str, np.ndarray]):
     """The Arrow table `pa.Table.from_pandas(pd.DataFrame(columns), preserve_index=False)` makes,
     b"pandas" metadata included (so the file is the same, byte for byte: tests/test_startup.py),
-    for float64 / int64 / bool columns, without importing pandas; None for other dtypes."""
+    for float64 / int64 / bool columns, without importing pandas; None for anything else (other
+    dtypes, NaN, which pandas writes as null)."""
     import pyarrow as pa
 
     arrays = {str(k): np.ascontiguousarray(v) for k, v in columns.items()}
-    if any(a.ndim != 1 or a.dtype not in _PANDAS_TYPES for a in arrays.values()):
+    if any(a.ndim != 1 or a.dtype not in _PANDAS_TYPES or (a.dtype.kind == "f" and np.isnan(a).any())
+           for a in arrays.values()):
         return None
     meta = {"index_columns": [], "column_indexes": [],
             "columns": [{"name": k, "field_name": k, "pandas_type": _PANDAS_TYPES[a.dtype],
                          "numpy_type": str(a.dtype), "metadata": None} for k, a in arrays.items()],
             "attributes": {}, "creator": {"library": "pyarrow", "version": pa.__version__},
             "pandas_version": _pandas_version()}
-    table = pa.table(arrays)
+    table = pa.Table.from_arrays([_arrow_array(a) for a in arrays.values()], names=list(arrays))
     return table.replace_schema_metadata({b"pandas": json.dumps(meta).encode("utf8")})
 
 
