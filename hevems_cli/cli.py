@@ -20,7 +20,41 @@ import typer
 from hevems_cli import installed_version
 from hevems_cli.errors import HevError
 
-app = typer.Typer(
+STAGES = ("simulate", "ingest", "dp", "train", "eval")
+
+
+def _eval_args(args: list[str]) -> list[str]:
+    """`hev eval CYCLE ...` is `hev eval cycle=CYCLE ...`."""
+    if args and not args[0].startswith("-") and "=" not in args[0]:
+        return [f"cycle={args[0]}", *args[1:]]
+    return args
+
+
+def stage_argv(argv: list[str]) -> tuple[str, list[str]] | None:
+    """(stage, the arguments Hydra gets) of `hev STAGE ARGS...`, or None for any other command.
+
+    A stage command hands every argument after its name to Hydra, unread (HYDRA_ARGS), so `hev`
+    can do that itself without building Typer's command tree: that costs ~0.1 s of CPU (Typer
+    types every option of every command, importing pydantic), of a ~1.5 s `hev dp`. "--" is left
+    to Typer (Click swallows it); tests/test_startup.py checks that both give Hydra the same list."""
+    if not argv or argv[0] not in STAGES or "--" in argv:
+        return None
+    args = list(argv[1:])
+    return argv[0], _eval_args(args) if argv[0] == "eval" else args
+
+
+class _Hev(typer.Typer):
+    def __call__(self, *args, **kwargs):
+        stage = None if args or kwargs else stage_argv(sys.argv[1:])
+        if stage is None:
+            return super().__call__(*args, **kwargs)
+        from pipelines.runner import run_hydra  # lazy: see the module docstring
+
+        run_hydra(*stage)
+        sys.exit(0)
+
+
+app = _Hev(
     help="hev: energy management of power-split hybrid electric vehicles "
     "(ingest logs, DP optimum, DDPG/DQL training, evaluation).",
     no_args_is_help=True,
@@ -64,10 +98,7 @@ _stage("train", "Train DDPG, expert-guided DDPG or DQL (Hydra sweeps with -m).")
 def eval_(ctx: typer.Context) -> None:
     from pipelines.runner import run_hydra  # lazy: see the module docstring
 
-    args = list(ctx.args)
-    if args and not args[0].startswith("-") and "=" not in args[0]:
-        args = [f"cycle={args[0]}", *args[1:]]
-    run_hydra("eval", args)
+    run_hydra("eval", _eval_args(list(ctx.args)))
 
 
 cycles_app = typer.Typer(help="List and inspect the shipped and ingested cycles.", invoke_without_command=True)

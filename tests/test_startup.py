@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hydra._internal.hydra import Hydra
 from typer.testing import CliRunner
@@ -160,8 +161,11 @@ def test_a_background_stage_leaves_its_figures_to_the_recorder(workdir):
                         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert bg.returncode == 0, bg.stderr
     imported = [ln.rsplit("|", 1)[-1].strip() for ln in bg.stderr.splitlines() if ln.startswith("import time:")]
-    assert "pandas" in imported  # the importtime listing is there ...
-    assert not [m for m in imported if m.split(".")[0] == "matplotlib"]  # ... without matplotlib
+    assert "numpy" in imported and "pyarrow.parquet" in imported  # the importtime listing is there ...
+    # ... without matplotlib, pandas (the stage writes its Parquet from numpy columns), pydantic
+    # (Typer's option typing: a stage command goes straight to Hydra), torch or mlflow
+    heavy = {"matplotlib", "pandas", "pydantic", "torch", "mlflow"}
+    assert not [m for m in imported if m.split(".")[0] in heavy]
     bg_id = tracking.wait_recorded(workdir / "bg")
     mc = tracking.client()
     sync_id = json.loads((workdir / "sync" / "summary.json").read_text())["mlflow_run_id"]
@@ -214,3 +218,114 @@ def test_a_single_run_composes_its_config_once(workdir, monkeypatch):
     assert res.exit_code == 0, res.output
     assert len(calls) == 1
     assert json.loads((workdir / "run" / "summary.json").read_text())["fuel_g"] > 0
+
+
+@pytest.mark.parametrize("argv", [
+    ["dp"], ["dp", "cycle=udds", "dp.soc_step=0.002"], ["dp", "--help"], ["dp", "-m", "seed=0,1"],
+    ["dp", "--cfg", "job", "-p", "dp"], ["train", "+x=1", "~y", "z=[1,2]"], ["simulate", "-h"],
+    ["ingest", "source=can", "--info"], ["eval", "udds", "policy=a"], ["eval", "cycle=udds"], ["eval", "--help"],
+    ["eval"], ["dp", "-x", "--unknown=3", "plain", "a b"],
+])
+def test_the_stage_fast_path_hands_hydra_what_typer_hands_it(argv, monkeypatch):
+    """`hev STAGE ...` skips Typer's command tree (cli.stage_argv): the same (stage, arguments)
+    must reach `run_hydra` as through Typer's own parsing of the same command line."""
+    import pipelines.runner
+    from hevems_cli.cli import stage_argv
+
+    seen = []
+    monkeypatch.setattr(pipelines.runner, "run_hydra", lambda stage, args: seen.append((stage, list(args))))
+    res = CliRunner().invoke(app, argv)
+    assert res.exit_code == 0, res.output
+    assert [stage_argv(argv)] == seen
+
+
+@pytest.mark.parametrize("argv", [[], ["--version"], ["cycles"], ["bench", "dp"], ["dp", "--", "x=1"]])
+def test_other_commands_go_through_typer(argv):
+    from hevems_cli.cli import stage_argv
+
+    assert stage_argv(argv) is None
+
+
+def _shipped_csvs() -> list[Path]:
+    from hevems_cli.paths import DATA_DIR
+
+    return sorted([*(DATA_DIR / "cycles" / "standard").glob("*.csv"), *(DATA_DIR / "maps").glob("*/*.csv")])
+
+
+def test_the_plain_csv_reader_reads_every_shipped_csv_as_pandas_does(workdir):
+    """hevems_cli.numcsv replaces `pandas.read_csv` on the `hev dp` path: on every shipped CSV it
+    accepts, the same header and the same float64 bits; the ones `hev dp cycle=udds` reads (and
+    the tests' short cycle) must be among those it accepts, or pandas comes back."""
+    import pandas as pd
+
+    from hevems_cli.bench import short_cycle_csv
+    from hevems_cli.numcsv import read_numeric_csv
+    from hevems_cli.paths import DATA_DIR
+
+    accepted = set()
+    for path in [*_shipped_csvs(), short_cycle_csv(workdir)]:
+        plain = read_numeric_csv(path, comment="#")
+        if plain is None:
+            continue
+        accepted.add(path)
+        header, data = plain
+        df = pd.read_csv(path, comment="#")
+        assert header == [str(c) for c in df.columns], path
+        assert data.dtype == np.float64 and data.tobytes() == df.to_numpy(float).tobytes(), path
+    maps = DATA_DIR / "maps" / "prius_thsii_lian"
+    needed = {DATA_DIR / "cycles" / "standard" / "udds.csv", short_cycle_csv(workdir),
+              *(maps / f for f in ("engine_bsfc_map_gpkWh.csv", "generator_MG1_max_torque.csv",
+                                   "motor_MG2_max_torque.csv", "generator_MG1_eta_quarter_map.csv",
+                                   "motor_MG2_eta_quarter_map.csv", "battery_Voc_R_vs_SoC.csv"))}
+    assert needed <= accepted
+    assert len(accepted) >= 15  # every standard cycle, most maps
+
+
+@pytest.mark.parametrize("text", ['t,v\n0,"1"\n', "t,v\n0,\n", "t,v\n0,1_000\n", "t,v\n0,nan\n", "t,v\n0,abc\n",
+                                  "t,v\n0,1,2\n", "t,t\n0,1\n", "t,v\n0,1 # note\n", "t,v\n"])
+def test_the_plain_csv_reader_leaves_anything_else_to_pandas(tmp_path, text):
+    from hevems_cli.numcsv import read_numeric_csv
+
+    path = tmp_path / "odd.csv"
+    path.write_text(text)
+    assert read_numeric_csv(path, comment="#") is None
+
+
+def test_columns_are_written_as_the_same_parquet_file_as_their_dataframe(tmp_path):
+    """`write_parquet_atomic` of {column: array} (no pandas) gives the file `from_pandas` gives,
+    byte for byte, b"pandas" metadata and provenance included (NaN: through pandas, as null)."""
+    import pandas as pd
+
+    from hevems_cli.io import write_parquet_atomic
+
+    rng = np.random.default_rng(0)
+    cols = {"time_s": np.arange(1369.0), "p_engine_w": rng.normal(size=1369) * 1e4,
+            "cost": np.r_[rng.random(1368), np.inf], "n": np.arange(1369) - 5,
+            "feasible": rng.random(1369) > 0.3}
+    for variant in (cols, {**cols, "cost": np.r_[np.nan, cols["cost"][1:]]}):
+        a = write_parquet_atomic(variant, tmp_path / "a.parquet", {"cycle": "udds", "soc_points": 701})
+        b = write_parquet_atomic(pd.DataFrame(variant), tmp_path / "b.parquet", {"cycle": "udds", "soc_points": 701})
+        assert a.read_bytes() == b.read_bytes()
+
+
+def test_a_dp_result_trajectory_is_the_frame_of_its_columns():
+    """DPResult.trajectory (made on first use) is what `evaluate_actions` returned before: the
+    DataFrame of the columns, in TRAJECTORY_COLUMNS order, the DP figures computed from either."""
+    import pandas as pd
+
+    from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+    from hevems_cli.configs.dp import DPGridConfig
+    from hevems_cli.cycles import Cycle
+    from hevems_cli.dp import solve
+    from hevems_cli.model.api import TRAJECTORY_COLUMNS, evaluate_actions, prepare_steps, trajectory_figures
+    from hevems_cli.model.build import build_powertrain
+
+    pt = build_powertrain(VehicleConfig())
+    c = Cycle.standard("japan_10_15")
+    steps = prepare_steps(pt, Cycle("short", c.time_s[:210], c.speed_mps[:210]))
+    res = solve(pt, steps, ProblemConfig(), DPGridConfig(soc_step=0.005, pe_step_w=2000.0, progress=False))
+    assert list(res.columns) == TRAJECTORY_COLUMNS
+    old = evaluate_actions(pt, steps, res.pe_w, 0.6, ProblemConfig().soc_ref, ProblemConfig().delta)
+    pd.testing.assert_frame_equal(res.trajectory, old, check_exact=True)
+    assert trajectory_figures(old, steps.distance_m, 0.74) == trajectory_figures(res.columns, steps.distance_m, 0.74)
+    assert res.summary()["cost_running"] == float(old["cost"].sum())
