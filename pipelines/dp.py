@@ -11,6 +11,7 @@ from hevems_cli.dp import fuel_vs_final_soc, solve, solve_cached, tradeoff_slope
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain, model_hash
+from hevems_cli.numba_start import skip_blas_probe
 from hevems_cli.tracking import StageRun
 
 # Figures: matplotlib costs 0.45 s to import (python -X importtime) in a ~1.5 s `hev dp`, so the
@@ -54,6 +55,7 @@ def _tradeoff(cfg: DPConfig, pt, steps, out_dir: Path, run: StageRun, name: str)
 
 def run(cfg: DPConfig, out_dir: Path, run: StageRun) -> dict:
     t0 = time.perf_counter()
+    skip_blas_probe()  # ~0.2 s of CPU: numba's start-up imports scipy.linalg for nothing (hevems_cli/numba_start.py)
     cycle = load_cycle(cfg.cycle)
     pt = build_powertrain(cfg.vehicle)
     steps = prepare_steps(pt, cycle, cfg.problem.trace_miss)  # InfeasibleCycleError: the SPEC message

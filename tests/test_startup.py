@@ -166,6 +166,9 @@ def test_a_background_stage_leaves_its_figures_to_the_recorder(workdir):
     # (Typer's option typing: a stage command goes straight to Hydra), torch or mlflow
     heavy = {"matplotlib", "pandas", "pydantic", "torch", "mlflow"}
     assert not [m for m in imported if m.split(".")[0] in heavy]
+    # numba's BLAS probe skipped (hevems_cli/numba_start.py): its blocked attempt is listed, but no
+    # part of scipy.linalg (its private modules: _basic, _decomp, ...) is loaded
+    assert not [m for m in imported if m.startswith("scipy.linalg._")]
     bg_id = tracking.wait_recorded(workdir / "bg")
     mc = tracking.client()
     sync_id = json.loads((workdir / "sync" / "summary.json").read_text())["mlflow_run_id"]
@@ -329,3 +332,30 @@ def test_a_dp_result_trajectory_is_the_frame_of_its_columns():
     pd.testing.assert_frame_equal(res.trajectory, old, check_exact=True)
     assert trajectory_figures(old, steps.distance_m, 0.74) == trajectory_figures(res.columns, steps.distance_m, 0.74)
     assert res.summary()["cost_running"] == float(old["cost"].sum())
+
+
+def test_numba_without_its_blas_probe_still_compiles_linear_algebra():
+    """After `skip_blas_probe` (what `hev dp` does first), a kernel compiled later in the same
+    process can still use np.dot and np.linalg (numba imports SciPy for them when it compiles),
+    with numpy's results; and `hev dp`'s own kernels load as before."""
+    code = """
+import sys
+import numpy as np
+from numba import njit
+from hevems_cli.numba_start import skip_blas_probe
+assert skip_blas_probe()
+assert "scipy.linalg" not in sys.modules
+import numba.np.arraymath as am
+assert am._HAVE_BLAS is False
+@njit
+def f(a, b):
+    return np.dot(a, b), np.linalg.solve(a, b)
+a = np.array([[2.0, 1.0], [1.0, 3.0]]); b = np.array([1.0, 2.0])
+d, x = f(a, b)
+assert np.allclose(d, a @ b) and np.allclose(x, np.linalg.solve(a, b))
+assert not skip_blas_probe()  # once only
+print("ok")
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
