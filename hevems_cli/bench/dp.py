@@ -15,7 +15,8 @@
    Hydra, MLflow (a fresh temporary store) and plots included, DP cache off and on (a hit), and on
    with tracking off; beside `python -c pass` and `python -c "import hevems_cli.cli"` of the same run.
    Then `hev dp cycle=udds` exactly as typed in a new empty folder, 5 repeats each: tracking on (the
-   default, tracking.mode=background), off, and on in sync mode: median and range, the DP kernel
+   default, tracking.mode=background), off, and on in sync mode: median and range, each against
+   `python -c pass` taking its turn in the same repeats (the ratio of medians), the DP kernel
    time of this run beside them, and the 1.5 s target.
 
 Targets (issue 4), after JIT warm-up on the 2-core machine: kernel <= 0.15 s and >= 8x numpy;
@@ -142,11 +143,13 @@ def _startup_repeats(repeats: int = STARTUP_REPEATS) -> dict:
     env["HEV_NO_PROGRESS"] = "1"
     walls: dict[str, list[float]] = {mode: [] for mode in STARTUP_MODES}
     recorded: dict[str, list[float]] = {mode: [] for mode in STARTUP_MODES}
+    baseline: list[float] = []  # `python -c pass`, taking its turn with the modes: the ratio's base
     with tempfile.TemporaryDirectory() as tmp:
         warm = Path(tmp, "warm")
         warm.mkdir()
         _wall([hev, "dp", "cycle=udds", "tracking.enabled=false"], str(warm), env)  # numba's cache filled
         for i in range(repeats):
+            baseline.append(_wall([sys.executable, "-c", "pass"], str(warm), env))
             for mode, extra in STARTUP_MODES.items():
                 folder = Path(tmp, f"{mode}{i}")
                 folder.mkdir()
@@ -154,9 +157,12 @@ def _startup_repeats(repeats: int = STARTUP_REPEATS) -> dict:
                 t0 = time.perf_counter()
                 if _wait_recorded(folder):
                     recorded[mode].append(time.perf_counter() - t0)
-    out: dict = {"repeats": repeats, "target_s": STARTUP_TARGET_S}
+    base = statistics.median(baseline)
+    out: dict = {"repeats": repeats, "target_s": STARTUP_TARGET_S,
+                 "python_pass": {"median_s": base, "min_s": min(baseline), "max_s": max(baseline), "runs_s": baseline}}
     for mode, w in walls.items():
         out[mode] = {"median_s": statistics.median(w), "min_s": min(w), "max_s": max(w), "runs_s": w,
+                     "x_python_pass": statistics.median(w) / base,
                      "recorded_after_s": statistics.median(recorded[mode]) if recorded[mode] else None}
     return out
 
@@ -173,17 +179,22 @@ def _wait_recorded(folder: Path) -> bool:
 def _print_startup_repeats(st: dict, kernel_s: float) -> None:
     print(f"\nstart-up: `hev dp cycle=udds` in a new empty folder, whole process, {st['repeats']} repeats "
           "(numba cache warm)")
-    print(f"  {'tracking':<34} {'median_s':>9} {'min_s':>7} {'max_s':>7} {'recorded +s':>12}")
+    print(f"  {'tracking':<34} {'median_s':>9} {'min_s':>7} {'max_s':>7} {'x python -c pass':>17} {'recorded +s':>12}")
+    b = st["python_pass"]
+    print(f"  {'(baseline: python -c pass)':<34} {b['median_s']:>9.2f} {b['min_s']:>7.2f} {b['max_s']:>7.2f} "
+          f"{1.0:>17.1f}")
     labels = {"tracked": "on (default: mode=background)", "untracked": "off (tracking.enabled=false)",
               "tracked_sync": "on, tracking.mode=sync", "tracked_no_plots": "on, dp.plots=false (no matplotlib)"}
     for mode, label in labels.items():
         r = st[mode]
         rec = "" if r["recorded_after_s"] is None else f"{r['recorded_after_s']:.2f}"
-        print(f"  {label:<34} {r['median_s']:>9.2f} {r['min_s']:>7.2f} {r['max_s']:>7.2f} {rec:>12}")
+        print(f"  {label:<34} {r['median_s']:>9.2f} {r['min_s']:>7.2f} {r['max_s']:>7.2f} "
+              f"{r['x_python_pass']:>17.1f} {rec:>12}")
     print(f"  DP kernel of the same run (best): {kernel_s:.3f} s")
-    ok = st["tracked"]["median_s"] <= st["target_s"]
+    t = st["tracked"]
+    ok = t["median_s"] <= st["target_s"]
     print(f"  target hev dp cycle=udds <= {st['target_s']} s (tracked, median): {ok} "
-          f"({st['tracked']['median_s']:.2f} s)")
+          f"({t['median_s']:.2f} s [{t['min_s']:.2f}, {t['max_s']:.2f}], {t['x_python_pass']:.1f}x python -c pass)")
 
 
 def _scaling(pt, udds, problem, repeats: int, quick: bool):
