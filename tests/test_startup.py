@@ -359,3 +359,20 @@ print("ok")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                          env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+
+
+def test_a_dp_cache_hit_loads_no_pandas_and_writes_the_same_trajectory(workdir):
+    """The second `hev dp` of a config in a folder takes DP's solution from its cache (read from
+    Arrow buffers, hevems_cli/dp/cache.py): still no pandas, and the same trajectory.parquet,
+    byte for byte, as the run that solved it."""
+    dp = ["dp", *_cycle(workdir), "dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.plots=false", "tracking.enabled=false"]
+    first = _hev(workdir, *dp, f"hydra.run.dir={workdir / 'first'}")
+    assert first.returncode == 0, first.stderr
+    hit = subprocess.run([sys.executable, "-X", "importtime", "-m", "hevems_cli.cli", *dp,
+                          f"hydra.run.dir={workdir / 'hit'}"], cwd=workdir, capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert hit.returncode == 0, hit.stderr
+    imported = [ln.rsplit("|", 1)[-1].strip() for ln in hit.stderr.splitlines() if ln.startswith("import time:")]
+    assert "pyarrow.parquet" in imported and not [m for m in imported if m.split(".")[0] == "pandas"]
+    assert json.loads((workdir / "hit" / "summary.json").read_text())["cache_hit"] is True
+    assert (workdir / "hit" / "trajectory.parquet").read_bytes() == (workdir / "first" / "trajectory.parquet").read_bytes()

@@ -85,12 +85,29 @@ def _load(folder: Path, key: str) -> DPResult | None:
     return result
 
 
+def _column_array(column) -> np.ndarray:
+    """An Arrow column as a numpy array from its buffers: `to_numpy()` (and `pq.read_table`)
+    import pandas, ~0.3 s of CPU of a `hev dp` whose DP is a cache hit. float64, int64 and bool
+    without nulls (what `_store` writes); anything else through `to_numpy()`."""
+    import pyarrow as pa
+
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    n, off = len(arr), arr.offset
+    if arr.null_count == 0 and (arr.type == pa.float64() or arr.type == pa.int64()):
+        dtype = np.dtype(arr.type.to_pandas_dtype())
+        return np.frombuffer(arr.buffers()[1], dtype=dtype, count=n, offset=off * dtype.itemsize).copy()
+    if arr.null_count == 0 and arr.type == pa.bool_():
+        bits = np.unpackbits(np.frombuffer(arr.buffers()[1], dtype=np.uint8), bitorder="little")
+        return bits[off:off + n].astype(bool)
+    return column.to_numpy()
+
+
 def _read_columns(path: Path) -> dict[str, np.ndarray]:
     """trajectory.parquet as {column: array}, without pandas (what `DPResult.columns` holds)."""
     import pyarrow.parquet as pq
 
-    table = pq.read_table(path)
-    return {name: table.column(name).to_numpy() for name in table.column_names}
+    table = pq.ParquetFile(path).read()  # pq.read_table imports pandas
+    return {name: _column_array(table.column(name)) for name in table.column_names}
 
 
 def _store(folder: Path, key: str, result: DPResult) -> None:
