@@ -11,6 +11,7 @@ from hevems_cli.dp import fuel_vs_final_soc, solve, solve_cached, tradeoff_slope
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain, model_hash
+from hevems_cli.numba_start import skip_blas_probe
 from hevems_cli.tracking import StageRun
 
 # Figures: matplotlib costs 0.45 s to import (python -X importtime) in a ~1.5 s `hev dp`, so the
@@ -19,7 +20,7 @@ from hevems_cli.tracking import StageRun
 PENDING_NOTE = "drawn by the tracking recorder after the command returns (tracking.wait_recorded)"
 
 
-def _figures(run: StageRun, trajectory, trajectory_path: Path, out_dir: Path, name: str) -> list[str]:
+def _figures(run: StageRun, res, trajectory_path: Path, out_dir: Path, name: str) -> list[str]:
     """soc.png and power_split.png of the DP trajectory, logged under plots/; returns the names of
     those left to the recorder."""
     figures = [("soc", out_dir / "soc.png", f"DP SoC on {name}"),
@@ -31,7 +32,7 @@ def _figures(run: StageRun, trajectory, trajectory_path: Path, out_dir: Path, na
     from hevems_cli.plots import FIGURES  # matplotlib: see above
 
     for plot, png, title in figures:
-        run.log_artifact(FIGURES[plot]({"DP": trajectory}, png, title), "plots")
+        run.log_artifact(FIGURES[plot]({"DP": res.trajectory}, png, title), "plots")
     return []
 
 
@@ -54,6 +55,7 @@ def _tradeoff(cfg: DPConfig, pt, steps, out_dir: Path, run: StageRun, name: str)
 
 def run(cfg: DPConfig, out_dir: Path, run: StageRun) -> dict:
     t0 = time.perf_counter()
+    skip_blas_probe()  # ~0.2 s of CPU: numba's start-up imports scipy.linalg for nothing (hevems_cli/numba_start.py)
     cycle = load_cycle(cfg.cycle)
     pt = build_powertrain(cfg.vehicle)
     steps = prepare_steps(pt, cycle, cfg.problem.trace_miss)  # InfeasibleCycleError: the SPEC message
@@ -65,12 +67,12 @@ def run(cfg: DPConfig, out_dir: Path, run: StageRun) -> dict:
             "model_hash": model_hash(cfg.vehicle), "cycle_hash": cycle.content_hash(),
             "terminal": res.terminal, "soc_points": res.soc_points, "action_points": res.action_points,
             "dp_cache_key": res.cache_key or ""}
-    path = write_parquet_atomic(res.trajectory, out_dir / "trajectory.parquet", meta)
+    path = write_parquet_atomic(res.columns, out_dir / "trajectory.parquet", meta)  # no pandas: DPResult
     run.input_hash("cycle", meta["cycle_hash"])
     run.input_hash("model", meta["model_hash"])
     run.set_tags({"dp.cache_key": res.cache_key or "", "dp.cache_hit": res.cache_hit})
     run.log_artifact(path)
-    pending = _figures(run, res.trajectory, path, out_dir, cycle.name) if cfg.dp.plots else []
+    pending = _figures(run, res, path, out_dir, cycle.name) if cfg.dp.plots else []
     summary = {"cycle": cycle.name, "vehicle": cfg.vehicle.name, **res.summary()}
     if pending:
         summary["figures_pending"] = f"{', '.join(pending)}: {PENDING_NOTE}"
