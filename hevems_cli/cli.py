@@ -174,6 +174,16 @@ _bench("scale", "Jobs per minute of a 16-job sweep per launcher; tracking overhe
 _bench("peers", "Our agents beside Stable-Baselines3 DDPG/TD3/SAC/DQN on the same env and step budget (.[peers]).")
 
 
+@bench_app.command("convergence")
+def bench_convergence(json_path: str = typer.Option(None, "--json", help="also write the figures (and every run's "
+                                                    "evaluations) to FILE"),
+                      quick: bool = typer.Option(False, "--quick", help="2 seeds, a few episodes on a short cycle"),
+                      seeds: int = typer.Option(None, "--seeds", min=1, help="seeds per agent and signal (default 5)")) -> None:
+    """Episodes and seconds to 5 % / 3 % of DP (charge-sustaining), final gap: ddpg_expert, ddpg, dql, bc."""
+    # on demand, as `_bench`: torch and the DP kernel only for this command
+    importlib.import_module("hevems_cli.bench.convergence").main(json_path=json_path, quick=quick, seeds=seeds)
+
+
 @app.command("docs")
 def docs(check: bool = typer.Option(False, "--check", help="re-run the fast blocks and report what differs "
                                     "(exit 1), writing nothing"),

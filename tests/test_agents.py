@@ -16,6 +16,7 @@ from hevems_cli.configs import compose_typed
 from hevems_cli.configs.common import ProblemConfig, TrackingConfig, VehicleConfig
 from hevems_cli.configs.train import (
     AgentConfig,
+    BCConfig,
     DDPGConfig,
     DDPGExpertConfig,
     DQLConfig,
@@ -198,7 +199,7 @@ def test_ddpg_expert_from_a_logged_engine_power_channel(workdir):
     assert row["soc_final"] == float(ref["soc_next"].iloc[-1])
 
 
-AGENT_CONFIGS = {"ddpg": DDPGConfig, "ddpg_expert": DDPGExpertConfig, "dql": DQLConfig}
+AGENT_CONFIGS = {"ddpg": DDPGConfig, "ddpg_expert": DDPGExpertConfig, "dql": DQLConfig, "bc": BCConfig}
 
 
 @pytest.mark.parametrize("name", list(AGENT_CONFIGS))

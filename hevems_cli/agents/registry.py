@@ -4,13 +4,15 @@
 from __future__ import annotations
 
 from hevems_cli.agents.base import Agent
+from hevems_cli.agents.bc import BC
 from hevems_cli.agents.ddpg import DDPG
 from hevems_cli.agents.ddpg_expert import DDPGExpert
 from hevems_cli.agents.dql import DQL
 from hevems_cli.configs.train import AGENT_SCHEMAS, AgentConfig, AgentName
 from hevems_cli.errors import HevError
 
-AGENTS: dict[AgentName, type] = {AgentName.ddpg: DDPG, AgentName.ddpg_expert: DDPGExpert, AgentName.dql: DQL}
+AGENTS: dict[AgentName, type] = {AgentName.ddpg: DDPG, AgentName.ddpg_expert: DDPGExpert, AgentName.dql: DQL,
+                                 AgentName.bc: BC}
 
 
 def make_agent(agent_cfg: AgentConfig, obs_dim: int, pe_max_w: float, num_envs: int,
@@ -27,5 +29,5 @@ def make_agent(agent_cfg: AgentConfig, obs_dim: int, pe_max_w: float, num_envs: 
 
 
 def is_guided(agent: Agent) -> bool:
-    """Whether the agent takes expert actions (ddpg_expert)."""
-    return isinstance(agent, DDPGExpert)
+    """Whether the agent takes expert actions (ddpg_expert, bc)."""
+    return isinstance(agent, (DDPGExpert, BC))

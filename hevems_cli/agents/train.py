@@ -29,7 +29,7 @@ from hevems_cli.agents.loop import Callback, LoopState, Session, train_loop
 from hevems_cli.agents.policy import Policy
 from hevems_cli.agents.registry import make_agent
 from hevems_cli.agents.results import policy_rollouts, summarise
-from hevems_cli.configs.train import AgentName, TrainConfig
+from hevems_cli.configs.train import EXPERT_AGENTS, AgentName, TrainConfig
 from hevems_cli.env.core import ObsSpec, VecEnv, obs_spec, play_open_loop
 from hevems_cli.env.equivalence import action_meta, implied_actions, wrap_action
 from hevems_cli.env.shaping import shape
@@ -81,16 +81,16 @@ def new_session(cfg: TrainConfig, data: TrainingData | None = None) -> Session:
     torch.set_num_threads(max(1, int(cfg.train.threads)))
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    guided = cfg.agent.name == AgentName.ddpg_expert
+    guided = AgentName(cfg.agent.name) in EXPERT_AGENTS
     td = data if data is not None else build_training_data(cfg, need_expert=guided)
     if guided and td.expert_w is None:
-        raise HevError("agent=ddpg_expert needs expert actions (expert=dp or expert=logged)")
+        raise HevError(f"agent={cfg.agent.name} needs expert actions (expert=dp or expert=logged)")
     spec = obs_spec(cfg.env, cfg.problem.soc_ref)
     num_envs = max(1, min(int(cfg.train.num_envs), int(cfg.train.episodes)))
     env = _env(cfg, td, spec, num_envs)
     agent = make_agent(cfg.agent, spec.dim, td.pt.pe_max_w, num_envs, action_meta(cfg.env, td.pt) is not None)
     expert = expert_actions(cfg, td) if guided else None
-    if guided and cfg.agent.expert_preload:
+    if isinstance(agent, DDPGExpert) and cfg.agent.expert_preload:
         agent.preload(expert_episodes(cfg, td, spec, agent, expert))
     return Session(cfg, td, spec, env, agent, rng, expert)
 

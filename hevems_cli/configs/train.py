@@ -39,6 +39,7 @@ class AgentName(StrEnum):
     ddpg = "ddpg"
     ddpg_expert = "ddpg_expert"
     dql = "dql"
+    bc = "bc"  # behaviour cloning of the expert: the reference point for expert guidance
 
 
 class NoiseKind(StrEnum):
@@ -201,8 +202,29 @@ class DQLConfig(AgentConfig):
         _require(self.target_update_every >= 0, f"agent.target_update_every must be >= 0, got {self.target_update_every}")
 
 
+@dataclass
+class BCConfig(AgentConfig):
+    """Behaviour cloning of the expert (agents.bc): DDPG's actor and action space, regressing the
+    expert's action; lr_critic, gamma and tau are unused (no critic)."""
+
+    NAME: ClassVar[AgentName] = AgentName.bc
+    name: AgentName = AgentName.bc
+    lr_actor: float = 1e-3
+    action_low_w: float = -6000.0  # as DDPGConfig: the engine-off band of the actor's range
+    action_high_w: float | None = None  # None: the engine's P_max
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _require(self.lr_actor > 0, f"agent.lr_actor must be > 0, got {self.lr_actor}")
+        _require(not self.prioritized, "agent.prioritized: bc samples its (state, expert action) pairs uniformly")
+
+
+# agents that train from the expert's actions (expert=dp|logged)
+EXPERT_AGENTS = frozenset({AgentName.ddpg_expert, AgentName.bc})
+
 AGENT_SCHEMAS: dict[AgentName, type[AgentConfig]] = {
-    AgentName.ddpg: DDPGConfig, AgentName.ddpg_expert: DDPGExpertConfig, AgentName.dql: DQLConfig}
+    AgentName.ddpg: DDPGConfig, AgentName.ddpg_expert: DDPGExpertConfig, AgentName.dql: DQLConfig,
+    AgentName.bc: BCConfig}
 
 
 @dataclass

@@ -1,0 +1,95 @@
+"""Behaviour cloning of the expert (`agent=bc`): the reference point for expert guidance
+(issue 10, item 5). The actor is DDPG's (same network, same `ActionMap`, the same action space:
+engine power, or the equivalence action under `env.action=equivalence`) and regresses the expert's
+action for the state: |pi(s) - u_expert|^2, nothing else (no critic, no reward).
+
+Plain BC, not DAgger: in training every env executes the expert's action (DP's power, or under
+equivalence actions the implied action of `env.equivalence.implied_actions`), so the states are
+the expert's own (from SoC_0 + the episode's spread); the replay keeps (state, expert action).
+The deployed policy is the actor alone, as for DDPG: `hev eval` and `hev export` treat it the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from hevems_cli.agents.base import Transition
+from hevems_cli.agents.ddpg import SATURATION, ActionMap, Actor, squash
+from hevems_cli.agents.replay import ReplayBuffer
+from hevems_cli.configs.train import BCConfig
+
+
+class BC:
+    """Actor, optimiser and replay of (state, expert action) pairs."""
+
+    def __init__(self, cfg: BCConfig, obs_dim: int, pe_max_w: float, num_envs: int, equivalence: bool = False):
+        self.cfg = cfg
+        self.equivalence = bool(equivalence)
+        if self.equivalence:  # the action is a in [-1, 1] itself (as in agents.ddpg)
+            low_w, high_w, p_on_w = -1.0, 1.0, 0.0
+        else:
+            low_w = float(cfg.action_low_w)
+            high_w = float(cfg.action_high_w if cfg.action_high_w is not None else pe_max_w)
+            p_on_w = float(cfg.p_on_min_w)
+            if high_w > pe_max_w + 1e-6:
+                raise ValueError(f"agent.action_high_w: {high_w} exceeds the engine's P_max ({pe_max_w:.0f} W)")
+        self.amap = ActionMap(low_w, high_w, p_on_w)
+        self.actor = Actor(obs_dim, list(cfg.hidden), low_w, high_w, p_on_w)
+        self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
+        self.replay = ReplayBuffer(obs_dim, cfg.memory_size)
+
+    def expert_request_w(self, expert_w: np.ndarray) -> np.ndarray:
+        """The expert's action as a request (engine off is the off band's middle, as for ddpg_expert)."""
+        if self.equivalence:
+            return np.asarray(expert_w, float)
+        return np.where(np.asarray(expert_w) <= 0.0, self.amap.off_request_w, expert_w)
+
+    def greedy_unit(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(float)
+
+    def act(self, obs, progress, rng, expert_w=None, explore=True) -> tuple[np.ndarray, np.ndarray]:
+        """Greedy: the actor. Training: the expert's action wherever there is one."""
+        own = self.amap.to_w(self.greedy_unit(obs))
+        if not explore or expert_w is None:
+            return own, np.zeros(len(own), bool)
+        has = np.isfinite(expert_w)
+        return np.where(has, self.expert_request_w(np.nan_to_num(expert_w)), own), has
+
+    def reset_noise(self) -> None:
+        pass  # no exploration noise
+
+    def store(self, t: Transition) -> None:
+        m = t.active & np.isfinite(t.expert_w)
+        target = self.amap.to_unit(self.expert_request_w(t.expert_w[m]))
+        self.replay.add(t.obs[m], target, t.reward[m], t.next_obs[m], t.done[m], target)
+
+    def ready(self) -> bool:
+        return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
+
+    def update(self, rng: np.random.Generator, progress: float) -> dict[str, float]:
+        _, batch, _ = self.replay.sample(self.cfg.batch_size, rng)
+        pre = self.actor.net(torch.as_tensor(batch["obs"])).squeeze(-1)
+        bc_loss = (squash(pre) - torch.as_tensor(batch["expert"])).pow(2).mean()
+        # DDPG's saturation guard: tanh has no gradient left beyond |pre| = SATURATION
+        loss = bc_loss + (pre.abs() - SATURATION).clamp(min=0.0).pow(2).mean()
+        self.opt.zero_grad()
+        loss.backward()
+        if self.cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.grad_clip)
+        self.opt.step()
+        return {"actor_loss": loss.item(), "bc_loss": bc_loss.item()}
+
+    def state(self) -> dict:
+        return {"actor": self.actor.state_dict(), "actor_opt": self.opt.state_dict(),
+                "replay": self.replay.state_dict()}
+
+    def load_state(self, d: dict) -> None:
+        self.actor.load_state_dict(d["actor"])
+        self.opt.load_state_dict(d["actor_opt"])
+        self.replay.load_state_dict(d["replay"])
+
+    def export(self) -> tuple[nn.Module, dict]:
+        return self.actor, {"kind": "actor", **self.amap.meta()}
