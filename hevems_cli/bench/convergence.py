@@ -43,8 +43,9 @@ SIGNALS = {
     "paper": ["experiment=paper", "train.eval_every=1"],  # one env: an evaluation per episode
     "default": [],  # rounds of 8 envs, an evaluation per round (train.eval_every=1)
 }
-# episodes per run, the cut of the seed's 1000 (measured to fit ~45 min on 2 cores: BENCHMARKS.md)
-EPISODES = {"paper": 40, "default": 40}
+# episodes per run, the cut of the seed's 1000: measured per episode on cycle1 at load ~5 (paper: ddpg 4.5 s,
+# bc 2.5, dql 1.4; default: 2.2-2.7 s), 40 + 24 episodes x 4 agents x 5 seeds fit ~40 min on 2 cores
+EPISODES = {"paper": 40, "default": 24}
 QUICK_EPISODES = {"paper": 3, "default": 8}
 THRESHOLDS_PCT = (5.0, 3.0)
 SOC_TOLERANCE = 0.02  # charge-sustaining: |SoC_N - SoC_0| at most this
@@ -219,7 +220,6 @@ def main(json_path: str | None = None, quick: bool = False, seeds: int | None = 
     date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     print(f"machine: {_machine()}\ncommand: {command}\ndate: {date}\ntraining cycle: {cycle[-1].split('=')[-1]}")
     sys.stdout.flush()
-    # longest first: the two workers finish together
     jobs = [(a, sig, s, job_overrides(a, sig, s, episodes[sig], cycle))
             for sig in ("paper", "default") for a in AGENTS for s in range(n_seeds)]
     t0 = time.perf_counter()
