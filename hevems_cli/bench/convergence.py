@@ -43,9 +43,10 @@ SIGNALS = {
     "paper": ["experiment=paper", "train.eval_every=1"],  # one env: an evaluation per episode
     "default": [],  # rounds of 8 envs, an evaluation per round (train.eval_every=1)
 }
-# episodes per run, the cut of the seed's 1000: measured per episode on cycle1 at load ~5 (paper: ddpg 4.5 s,
-# bc 2.5, dql 1.4; default: 2.2-2.7 s), 40 + 24 episodes x 4 agents x 5 seeds fit ~40 min on 2 cores
-EPISODES = {"paper": 40, "default": 24}
+# episodes per run, the cut of the seed's 1000: on the shared 2-core machine (each run got ~0.4 of a
+# core) a paper-signal ddpg_expert run of 40 episodes took 367 s; 16 + 16 episodes x 4 agents x 5
+# seeds measured to fit ~50 min there (BENCHMARKS.md, "Convergence")
+EPISODES = {"paper": 16, "default": 16}
 QUICK_EPISODES = {"paper": 3, "default": 8}
 THRESHOLDS_PCT = (5.0, 3.0)
 SOC_TOLERANCE = 0.02  # charge-sustaining: |SoC_N - SoC_0| at most this
@@ -179,16 +180,25 @@ def warm_dp(jobs: list[tuple]) -> None:
             build_training_data(compose_typed("train", overrides), need_expert=True)
 
 
-def run_jobs(jobs: list[tuple], workers: int) -> list[dict]:
-    """The runs in the jobs' order; a progress bar (with ETA) over finished runs (off with HEV_NO_PROGRESS)."""
+def run_jobs(jobs: list[tuple], workers: int, journal: Path | None = None) -> list[dict]:
+    """The runs in the jobs' order; a progress bar (with ETA) over finished runs (off with
+    HEV_NO_PROGRESS). Each finished run is appended to `journal` (JSON lines) at once, so a bench
+    stopped early keeps what it measured (`table_from_journal`)."""
+    import json
+
     from tqdm import tqdm
 
     bar = tqdm(total=len(jobs), unit="run", desc="bench convergence", disable=bool(os.environ.get("HEV_NO_PROGRESS")))
+
+    def done(run: dict) -> dict:
+        if journal is not None:
+            with open(journal, "a") as f:
+                f.write(json.dumps(run) + "\n")
+        bar.update()
+        return run
+
     if workers <= 1:
-        out = []
-        for j in jobs:
-            out.append(one_run(j))
-            bar.update()
+        out = [done(one_run(j)) for j in jobs]
         bar.close()
         return out
     import multiprocessing as mp
@@ -198,10 +208,19 @@ def run_jobs(jobs: list[tuple], workers: int) -> list[dict]:
         futures = {pool.submit(one_run, j): i for i, j in enumerate(jobs)}
         out: list[dict | None] = [None] * len(jobs)
         for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            bar.update()
+            out[futures[f]] = done(f.result())
     bar.close()
     return out
+
+
+def table_from_journal(journal: Path) -> str:
+    """The table of the runs a (possibly stopped) bench wrote to its journal."""
+    import json
+
+    runs = [json.loads(ln) for ln in Path(journal).read_text().splitlines() if ln.strip()]
+    order = {(a, sig): i for i, (sig, a) in enumerate((sig, a) for sig in SIGNALS for a in AGENTS)}
+    runs.sort(key=lambda r: (order[(r["agent"], r["signal"])], r["seed"]))
+    return table(summary_rows(runs))
 
 
 def _machine() -> str:
@@ -220,11 +239,17 @@ def main(json_path: str | None = None, quick: bool = False, seeds: int | None = 
     date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     print(f"machine: {_machine()}\ncommand: {command}\ndate: {date}\ntraining cycle: {cycle[-1].split('=')[-1]}")
     sys.stdout.flush()
+    # seed by seed: a bench stopped early has every agent and signal with fewer seeds
     jobs = [(a, sig, s, job_overrides(a, sig, s, episodes[sig], cycle))
-            for sig in ("paper", "default") for a in AGENTS for s in range(n_seeds)]
+            for s in range(n_seeds) for sig in SIGNALS for a in AGENTS]
+    journal = Path(json_path).with_suffix(".runs.jsonl") if json_path else where / "runs.jsonl"
+    journal.unlink(missing_ok=True)
+    print(f"each finished run: {journal}")
     t0 = time.perf_counter()
     warm_dp(jobs)
-    runs = run_jobs(jobs, WORKERS)
+    runs = run_jobs(jobs, WORKERS, journal)
+    order = {(a, sig): i for i, (sig, a) in enumerate((sig, a) for sig in SIGNALS for a in AGENTS)}
+    runs.sort(key=lambda r: (order[(r["agent"], r["signal"])], r["seed"]))
     wall = time.perf_counter() - t0
     rows = summary_rows(runs)
     budget = ", ".join(f"{sig} {episodes[sig]} episodes" for sig in ("paper", "default"))
