@@ -65,3 +65,21 @@ def test_evaluations_are_read_from_a_learning_curve():
     h = evaluations(curve.to_dict("records"))
     assert [e["episode"] for e in h] == [2, 4]
     assert first_reached(h, 5.0, SOC0)["wall_s"] == 2.0
+
+
+def test_a_stopped_bench_keeps_its_finished_runs_in_the_journal(tmp_path):
+    """The journal (one JSON line per finished run, in finishing order) gives the same table as
+    the runs in the bench's order."""
+    import json
+
+    from hevems_cli.bench.convergence import table_from_journal
+
+    fig = run_figures(_history(), SOC0, final_gap_pct=1.0, final_soc=0.63)
+    runs = [{"agent": "ddpg", "signal": "paper", "seed": 0, **fig},
+            {"agent": "ddpg_expert", "signal": "paper", "seed": 1, **fig},
+            {"agent": "ddpg_expert", "signal": "paper", "seed": 0, **fig}]
+    journal = tmp_path / "runs.jsonl"
+    journal.write_text("".join(json.dumps(r) + "\n" for r in runs))
+    text = table_from_journal(journal)
+    assert text == table(summary_rows([runs[2], runs[1], runs[0]]))
+    assert text.index("| ddpg_expert | paper |") < text.index("| ddpg | paper |")
