@@ -13,7 +13,6 @@ Nothing is written here: `pipelines.train` writes the policy, curve, trajectorie
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -55,12 +54,6 @@ def _env(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, num_envs: int):
     return shape(wrap_action(core, cfg.env, td.pt), cfg.env, td.pt, td.refs, cfg.agent.gamma, cfg.problem.soc_ref)
 
 
-# implied actions already computed in this process: the conversion costs ~50 s on cycle1 (81 actions x
-# the ECMS grid per step), and a process that trains many runs on the same cycles (a sweep's
-# worker, `hev bench convergence`) would pay it per run
-_IMPLIED: dict[tuple, np.ndarray] = {}
-
-
 def expert_actions(cfg: TrainConfig, td: TrainingData) -> np.ndarray | None:
     """The expert's actions per step in the agent's action units: its engine powers, or for
     equivalence actions the actions closest to them (`env.equivalence.implied_actions`)."""
@@ -68,14 +61,8 @@ def expert_actions(cfg: TrainConfig, td: TrainingData) -> np.ndarray | None:
     if td.expert_w is None or meta is None:
         return td.expert_w
     d = td.data
-    p = cfg.problem
-    key = (hashlib.sha1(np.ascontiguousarray(td.expert_w, float).tobytes()).hexdigest(), tuple(d.names),
-           tuple(int(n) for n in d.length), repr(sorted(meta.items())), repr(cfg.vehicle),
-           (p.soc_initial, p.soc_ref, p.delta))
-    if key not in _IMPLIED:
-        _IMPLIED[key] = d.per_step([implied_actions(td.pt, st, td.expert_w[s:s + n], p, meta)
-                                    for st, s, n in zip(d.steps, d.start, d.length, strict=True)])
-    return _IMPLIED[key].copy()
+    return d.per_step([implied_actions(td.pt, st, td.expert_w[s:s + n], cfg.problem, meta)
+                       for st, s, n in zip(d.steps, d.start, d.length, strict=True)])
 
 
 def expert_episodes(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, agent: DDPGExpert,
