@@ -51,7 +51,7 @@ multi_trip:
   split: leave_vehicles_out  # conf/split/NAME.yaml: lists train and held_out (other households)
   episodes: 112  # the experiment's budget (for the estimate): 4 passes over 28 trips
   agents: [ddpg_expert]
-  seeds: [0]  # cut: 1 seed (its expert's implied actions on 28 trips: ~8 min a job, after ~10 min of DP)
+  seeds: [0, 1]  # cut: 2 seeds (the DP and correction curves of the 28 trips: ~10 CPU-min, once, cached)
   overrides: []
   max_heldout: 0  # evaluate at most this many held-out trips (0: all)
   max_train_trips: 0  # train on the first N training trips only (0: all)
@@ -70,7 +70,7 @@ cost:
     # experiment=paper: one env, ~450 updates an episode (measured) at hev bench train's updates/s
     paper: {ddpg_expert: 3.0, ddpg: 2.6, dql: 1.0}
     multitrip: {ddpg_expert: 1.5, ddpg: 1.4, dql: 1.0}  # a trip: 827 s on average, cycle1 1813 s
-  expert_s: 35  # ddpg_expert's implied equivalence actions of its DP expert on cycle1 (1813 steps)
+  expert_s: 1  # ddpg_expert's implied equivalence actions of its DP expert on cycle1 (1813 steps: 0.4 s)
   trip_steps_mean: 827  # steps of a training trip of conf/split/leave_vehicles_out.yaml, on average
   trip_cache_s: 21  # DP and SoC-correction curve of one training trip, once (28 trips: ~10 CPU-min)
   dp_s: 40  # one cycle's DP at the stage's grid

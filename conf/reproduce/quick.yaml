@@ -20,9 +20,8 @@ budgets:
     cut: "quick profile: experiment=paper trains 3 of the seed's 1000 episodes, 1 seed"
 ablations:
   seeds: [0]
-# dql here: ddpg_expert computes its expert's actions first (~40 s a job on the loaded machine)
 sensitivity:
-  agents: [dql]
+  agents: [ddpg_expert]
   variants: [voc150, soc_ref07]  # the seed's two inconsistencies; mass +/-10 % in the full profile
 multi_trip:
   agents: [ddpg_expert]
