@@ -95,7 +95,7 @@ def _startup() -> dict:
     `python -c pass` and `python -c 'import hevems_cli.cli'` measured in the same run."""
     hev = str(Path(sys.executable).with_name("hev"))
     py = sys.executable
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as tmp:
         def env(i: int) -> dict:  # store i: 0 the steady-state one, a new number a fresh store
             return dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp}/mlflow{i}.db", HEV_NO_PROGRESS="1")
 
@@ -112,6 +112,11 @@ def _startup() -> dict:
             # the first run on a new mlflow.db also creates its tables (MLflow's migrations)
             "hev_dp_udds_cached_fresh_store_s": _wall([*dp, f"hydra.run.dir={tmp}/d"], tmp, env(5)),
         }
+        # the background recorders still draw and log into these folders: the folder is removed
+        # only after them (on an idle machine the last ones outlive the measurements)
+        for run in ("warm", "a", "b", "d"):
+            if Path(tmp, run, tracking.JOURNAL).exists():
+                tracking.wait_recorded(Path(tmp, run), timeout_s=120, poll_s=0.02)
     out["ratio_to_python_pass"] = out["hev_dp_udds_cached_s"] / out["python_pass_s"]
     return out
 
@@ -144,7 +149,7 @@ def _startup_repeats(repeats: int = STARTUP_REPEATS) -> dict:
     walls: dict[str, list[float]] = {mode: [] for mode in STARTUP_MODES}
     recorded: dict[str, list[float]] = {mode: [] for mode in STARTUP_MODES}
     baseline: list[float] = []  # `python -c pass`, taking its turn with the modes: the ratio's base
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as tmp:
         warm = Path(tmp, "warm")
         warm.mkdir()
         _wall([hev, "dp", "cycle=udds", "tracking.enabled=false"], str(warm), env)  # numba's cache filled
