@@ -4,6 +4,8 @@ in `hevems_cli.dp.soc_correction`.)"""
 
 from __future__ import annotations
 
+import math
+
 # US MPG * L/100 km = 100 km * 3.785411784 L/gal / 1.609344 km/mi = 235.215
 MPG_TIMES_L_PER_100KM = 235.215
 G_PER_KG = 1000.0
@@ -29,3 +31,12 @@ def l_per_100km(fuel_g: float, distance_km: float, fuel_density_kgpl: float) -> 
 def mpg(l_per_100: float) -> float:
     """US miles per gallon of a consumption in L/100 km (inf for none)."""
     return MPG_TIMES_L_PER_100KM / l_per_100 if l_per_100 > 0 else float("inf")
+
+
+def finite_or_none(x) -> float | None:
+    """`x` as a float, None when it is missing, not a number or not finite (summaries read back)."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None

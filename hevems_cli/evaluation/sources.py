@@ -8,7 +8,6 @@ every agent's latest FINISHED train run in the store's train experiment is used.
 from __future__ import annotations
 
 import json
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +18,7 @@ import pandas as pd
 from hevems_cli.agents import load_policy
 from hevems_cli.errors import HevError
 from hevems_cli.evaluation.baselines import BASELINES
+from hevems_cli.metrics import finite_or_none
 from hevems_cli.tracking import resolve_run
 
 # learning-curve metric of a train run (total reward per episode, step = episode), most likely first
@@ -41,14 +41,6 @@ class PolicySource:
     episodes: int | None = None
     reward_curve: tuple[np.ndarray, np.ndarray] | None = None  # (episode, total reward)
     info: dict = field(default_factory=dict)
-
-
-def _finite(x) -> float | None:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
 
 
 def _agent_of_run(run) -> str | None:
@@ -112,9 +104,9 @@ def _reward_history(client, run) -> tuple[np.ndarray, np.ndarray] | None:
 
 def _from_summary(src: PolicySource, summary: dict) -> None:
     if src.train_wall_s is None:
-        src.train_wall_s = _finite(summary.get("train_wall_s", summary.get("wall_s")))
+        src.train_wall_s = finite_or_none(summary.get("train_wall_s", summary.get("wall_s")))
     if src.episodes is None:
-        ep = _finite(summary.get("episodes"))
+        ep = finite_or_none(summary.get("episodes"))
         src.episodes = int(ep) if ep is not None else None
     src.train_cycle = src.train_cycle or summary.get("training_cycles") or summary.get("cycle")
     for key in CONVERGENCE_KEYS:
@@ -143,8 +135,8 @@ def _from_run(client, run, spec: str) -> PolicySource:
                        run_id=run.info.run_id, train_dir=train_dir,
                        train_cycle=run.data.tags.get("hev.training_cycles") or run.data.params.get("cycle.name"))
     m = run.data.metrics
-    src.train_wall_s = _finite(m.get("train_wall_s", m.get("wall_s")))
-    ep = _finite(m.get("episodes"))
+    src.train_wall_s = finite_or_none(m.get("train_wall_s", m.get("wall_s")))
+    ep = finite_or_none(m.get("episodes"))
     src.episodes = int(ep) if ep is not None else None
     for key in CONVERGENCE_KEYS:
         if key in m:

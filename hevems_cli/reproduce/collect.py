@@ -11,11 +11,11 @@ ecms. `cost_vs_dp_pct` = 100 * (Eq. 10 cost / DP's - 1) on the same cycle.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
+from hevems_cli.metrics import finite_or_none
 from hevems_cli.reproduce.plan import STEP_FILE, Step
 
 KEYS = ("pct_of_dp", "soc_final", "cost_total", "cost_vs_dp_pct", "train_wall_s", "fuel_l_per_100km",
@@ -29,19 +29,11 @@ def read_json(path: Path) -> dict:
         return {}
 
 
-def _finite(x) -> float | None:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
-
-
 def aggregate(rows: list[dict], keys=KEYS) -> dict:
     """Mean of each key over rows (seeds), `spread` [min, max], `per_seed`, `n_seeds`."""
     out: dict = {"n_seeds": len(rows), "spread": {}, "per_seed": {}}
     for k in keys:
-        vals = [v for v in (_finite(r.get(k)) for r in rows) if v is not None]
+        vals = [v for v in (finite_or_none(r.get(k)) for r in rows) if v is not None]
         out[k] = float(np.mean(vals)) if vals else None
         if len(vals) > 1:
             out["spread"][k] = [float(min(vals)), float(max(vals))]
@@ -74,13 +66,13 @@ def eval_rows(job_dir: Path, trains: dict[str, dict]) -> list[dict]:
     """One row per method of an eval job: its figures, the train labels of a policy, `cost_vs_dp_pct`."""
     summ = read_json(job_dir / "summary.json")
     methods = summ.get("methods", {})
-    dp_cost = _finite(methods.get("dp", {}).get("cost_total"))
+    dp_cost = finite_or_none(methods.get("dp", {}).get("cost_total"))
     rows = []
     for name, m in methods.items():
         row = {k: m.get(k) for k in KEYS if k in m}
         row.update({"method_key": name, "cycle": summ.get("cycle"), "trajectory": str(job_dir / "trajectories" /
                                                                                       f"{name}.parquet")})
-        cost = _finite(m.get("cost_total"))
+        cost = finite_or_none(m.get("cost_total"))
         row["cost_vs_dp_pct"] = 100.0 * (cost / dp_cost - 1.0) if cost is not None and dp_cost else None
         if m.get("kind") == "policy":
             t = trains.get(str(Path(m.get("policy", "")).resolve()))
