@@ -26,12 +26,12 @@ budgets:
     episodes: 48
     seeds: [0, 1, 2]
   paper:
-    overrides: [experiment=paper, train.episodes=150]
-    episodes: 150
+    overrides: [experiment=paper, train.episodes=100]
+    episodes: 100
     seeds: [0, 1, 2]
-    cut: "experiment=paper trains 150 of the seed's 1000 episodes, 3 seeds: 1000 episodes of the three
+    cut: "experiment=paper trains 100 of the seed's 1000 episodes, 3 seeds: 1000 episodes of the three
       agents take ~1.8 h of one core per seed (est. 3.0 + 2.6 + 1.0 s an episode), 3 seeds ~2.8 h on
-      2 cores; 150 episodes keep the spread over 3 seeds within the 100 minutes"
+      2 cores; 100 episodes keep the spread over 3 seeds, and the peer table, within the 100 minutes"
 ablations:
   enabled: true
   agent: ddpg_expert
@@ -58,7 +58,12 @@ multi_trip:
 peers:
   enabled: true
   quick: false
+  episodes: 20  # per run (hev bench peers --episodes): cut from the bench's 30, see `cut`
+  jobs: 2  # runs at a time, one core each (hev bench peers --jobs)
   seeds: ""  # "0,1,2": the seed-settings table over seeds instead of `hev bench peers`
+  cut: "hev bench peers runs 20 episodes per run (the bench's default: 30), seed 0: its 11 runs (3 of
+    ours, SB3 DDPG/TD3/SAC/DQN under the seed's settings and under SB3's defaults) at ~100 env
+    steps/s for SB3's continuous agents take ~50 min of one core at 30 episodes"
 # docs/results.md is written from the run when true
 write_docs: true
 # seconds, for the plan's estimate before it starts: measured on the 2-core development machine at
@@ -76,5 +81,5 @@ cost:
   dp_s: 40  # one cycle's DP at the stage's grid
   eval_cycle_s: 60  # one eval job: DP, its fuel-final-SoC curve, the baselines
   eval_policy_s: 3  # one policy driven over one cycle
-  peers_s: 2400
+  peers_s: 2400  # the 11 runs of 30 episodes, one at a time
   peers_quick_s: 300

@@ -202,7 +202,16 @@ _bench("ingest", "Ingest rows/s on an 8-hour 10 Hz log against pandas+openpyxl."
 _bench("train", "Environment steps/s, updates/s and episodes to reach DP within 5% / 3%.")
 _bench("eval", "Per-step decision latency of exported policies.")
 _bench("scale", "Jobs per minute of a 16-job sweep per launcher; tracking overhead per metric (SQLite, server).")
-_bench("peers", "Our agents beside Stable-Baselines3 DDPG/TD3/SAC/DQN on the same env and step budget (.[peers]).")
+
+
+@bench_app.command("peers")
+def bench_peers(json_path: str = typer.Option(None, "--json", help="also write the figures to FILE"),
+                quick: bool = typer.Option(False, "--quick", help="3 episodes, the seed's settings only"),
+                episodes: int = typer.Option(None, "--episodes", min=1, help="episodes per run (default 30; 3 with --quick)"),
+                jobs: int = typer.Option(1, "--jobs", min=1, help="runs at a time, one core and one thread each")) -> None:
+    """Our agents beside Stable-Baselines3 DDPG/TD3/SAC/DQN on the same env and step budget (.[peers])."""
+    # on demand, as `_bench`: torch (and SB3 where installed) only for this command
+    importlib.import_module("hevems_cli.bench.peers").main(json_path=json_path, quick=quick, episodes=episodes, jobs=jobs)
 
 
 @bench_app.command("convergence")

@@ -31,6 +31,8 @@ multi_trip:
   max_train_trips: 4
 peers:
   quick: true
+  episodes: 0  # --quick's own (3)
+  cut: ""
 write_docs: false
 # the estimate on the coarse grids above (measured: one quick run at load ~5, 3 other sessions)
 cost:

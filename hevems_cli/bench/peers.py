@@ -226,27 +226,59 @@ def verdict(rows: list[dict]) -> list[str]:
     return out or ["ours beat every SB3 run on % of DP and on the wall time to reach 5 %"]
 
 
-def main(json_path: str | None = None, quick: bool = False) -> dict:
+_WORKER: dict = {}
+
+
+def _worker_init(episodes: int) -> None:
+    # each worker process builds the problem once (DP from its disk cache) and trains on one thread
+    os.environ["HEV_NO_PROGRESS"] = "1"
+    torch.set_num_threads(1)
+    _WORKER["p"] = Problem.build(episodes)
+
+
+def _run_task(task: tuple[str, str, str, int, int]) -> dict:
+    kind, method, settings, episodes, seed = task
+    p = _WORKER["p"]
+    return run_ours(p, method, episodes, seed) if kind == "ours" else run_peer(p, method, settings, episodes, seed)
+
+
+def run_tasks(tasks: list[tuple[str, str, str, int, int]], episodes: int, jobs: int) -> list[dict]:
+    """The rows of `tasks` in their order: in this process, or `jobs` worker processes at once (one
+    run per core, each on one thread: every run's wall time is one core's, as in a serial run)."""
+    if jobs <= 1:
+        _worker_init(episodes)
+        return [_run_task(t) for t in tasks]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init,
+                             initargs=(episodes,)) as pool:
+        return list(pool.map(_run_task, tasks))
+
+
+def main(json_path: str | None = None, quick: bool = False, episodes: int | None = None, jobs: int = 1) -> dict:
     if sb3 is None:
         print(SB3_MISSING)
         raise SystemExit(2)
     os.environ["HEV_NO_PROGRESS"] = "1"
     torch.set_num_threads(1)
-    episodes = 3 if quick else 30
+    episodes = episodes or (3 if quick else 30)
     settings = ("seed",) if quick else ("seed", "default")
-    command = "hev bench peers" + (" --quick" if quick else "") + (f" --json {json_path}" if json_path else "")
+    command = ("hev bench peers" + (" --quick" if quick else "") + (f" --episodes {episodes}" if episodes not in (3, 30)
+               else "") + (f" --jobs {jobs}" if jobs > 1 else "") + (f" --json {json_path}" if json_path else ""))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {cpu_name()} (load {load:.1f} at start), torch {torch.__version__} (1 thread), "
           f"stable-baselines3 {sb3.__version__}\ncommand: {command}\n"
-          f"cycle {CYCLE}, {episodes} episodes each (the same env steps), seed 0, experiment=paper settings\n")
-    p = Problem.build(episodes)
+          f"cycle {CYCLE}, {episodes} episodes each (the same env steps), seed 0, experiment=paper settings"
+          f"{f', {jobs} runs at a time (one core each)' if jobs > 1 else ''}\n")
+    tasks = [("ours", a, "seed", episodes, 0) for a in OURS]
+    tasks += [("sb3", m, s, episodes, 0) for s in settings for m in PEERS]
     t0 = time.perf_counter()
-    rows = [run_ours(p, a, episodes, 0) for a in OURS]
-    rows += [run_peer(p, m, s, episodes, 0) for s in settings for m in PEERS]
+    rows = run_tasks(tasks, episodes, jobs)
     print_table(rows)
     lines = verdict(rows)
     print("\n" + "\n".join(lines))
-    result = {"command": command, "cycle": CYCLE, "episodes": episodes, "rows": rows, "verdict": lines,
+    result = {"command": command, "cycle": CYCLE, "episodes": episodes, "jobs": jobs, "rows": rows, "verdict": lines,
               "bench_wall_s": time.perf_counter() - t0}
     if json_path:
         write_json_atomic(Path(json_path), result)
@@ -307,9 +339,11 @@ if __name__ == "__main__":  # pragma: no cover
     ap.add_argument("--json", default=None)
     ap.add_argument("--seeds", default=None, help="comma-separated seeds, e.g. 0,1,2")
     ap.add_argument("--methods", default="ddpg,ddpg_expert,dql,DDPG,DQN")
-    ap.add_argument("--episodes", type=int, default=30)
+    ap.add_argument("--episodes", type=int, default=None, help="episodes per run (default 30; 3 with --quick)")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--jobs", type=int, default=1, help="runs at a time, one core each")
     a = ap.parse_args()
     if a.seeds is None:
-        main(a.json)
+        main(a.json, a.quick, a.episodes, a.jobs)
     else:
-        seeds_main([int(x) for x in a.seeds.split(",")], a.methods.split(","), a.episodes, a.json)
+        seeds_main([int(x) for x in a.seeds.split(",")], a.methods.split(","), a.episodes or 30, a.json)

@@ -160,13 +160,18 @@ def _peers_step(cfg, out: Path, notes: list[str]) -> Step | None:
     if importlib.util.find_spec("stable_baselines3") is None:
         notes.append('peers: skipped: Stable-Baselines3 is not installed (pip install -e ".[peers]")')
         return None
+    if p.get("cut"):
+        notes.append(str(p.cut))
     d = out / "peers"
     if p.seeds:
         cmd = [sys.executable, "-m", "hevems_cli.bench.peers", "--seeds", str(p.seeds), "--json", str(d / "summary.json")]
     else:
-        cmd = ["bench", "peers", "--json", str(d / "summary.json"), *(["--quick"] if p.quick else [])]
-    s = Step("peers", "bench peers", [], [], d, "peers", command=cmd,
-             est_default_s=cfg.cost.peers_quick_s if p.quick else cfg.cost.peers_s)
+        cmd = ["bench", "peers", "--json", str(d / "summary.json"), *(["--quick"] if p.quick else []),
+               *([f"--episodes={p.episodes}"] if p.get("episodes") else []), f"--jobs={p.get('jobs', 1)}"]
+    # the cost per 30-episode run, scaled to the episodes, over the runs at a time
+    est_s = (cfg.cost.peers_quick_s if p.quick
+             else cfg.cost.peers_s * (p.get("episodes") or 30) / 30 / max(1, p.get("jobs", 1)))
+    s = Step("peers", "bench peers", [], [], d, "peers", command=cmd, est_default_s=est_s)
     s.build_jobs()
     s.jobs[0].dir = d  # one job: the step's own folder
     return s
