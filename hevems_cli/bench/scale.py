@@ -8,6 +8,10 @@
 2. Tracking overhead per logged metric: one metric per call (`log_metric`) and 500 per call
    (`log_batch`, what `StageRun.log_metric_series` does) against SQLite and the server.
 
+Each sweep and each overhead measurement runs `repeats` times (`--repeats`, default 3), the
+launchers interleaved within a repeat so that a load change hits all of them; a ratio to `basic` is
+taken per repeat and reported as median [min, max].
+
 Everything runs in a temporary folder; the server listens on 127.0.0.1 on a free port.
 """
 
@@ -24,16 +28,17 @@ from pathlib import Path
 import numpy as np
 
 from hevems_cli import server
-from hevems_cli.bench import cpu_name, short_cycle_csv
+from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, short_cycle_csv, spread
 from hevems_cli.io import write_json_atomic
 from hevems_cli.tracking import StageRun, client, running_runs
 
 JOBS = 16
 
 
-def _sweep(where: Path, launcher: str, uri: str, jobs: int) -> dict:
+def _sweep(where: Path, launcher: str, uri: str, jobs: int, repeat: int = 0) -> dict:
     """One sweep in a fresh `hev` process: wall time and what the store recorded."""
-    tag = f"{launcher}-{'server' if uri.startswith('http') else 'sqlite'}"
+    store = "server" if uri.startswith("http") else "sqlite"
+    tag = f"{launcher}-{store}-r{repeat}"  # an experiment of its own: the checks count this sweep only
     extra = ["hydra.launcher.n_jobs=-1"] if launcher == "joblib" else []
     deltas = ",".join(str(100 + 10 * i) for i in range(jobs))
     env = dict(os.environ, MLFLOW_TRACKING_URI=uri, HEV_NO_PROGRESS="1")
@@ -48,7 +53,7 @@ def _sweep(where: Path, launcher: str, uri: str, jobs: int) -> dict:
     mc = client(uri)
     runs = mc.search_runs([mc.get_experiment_by_name(f"{tag}-simulate").experiment_id], max_results=1000)
     children = [x for x in runs if "mlflow.parentRunId" in x.data.tags]
-    return {"launcher": launcher, "store": tag.split("-")[1], "jobs": jobs, "wall_s": wall,
+    return {"launcher": launcher, "store": store, "repeat": repeat, "jobs": jobs, "wall_s": wall,
             "jobs_per_min": jobs / wall * 60.0, "children_finished": sum(x.info.status == "FINISHED" for x in children),
             "runs_recorded": len(runs), "left_running": len(running_runs(mc))}
 
@@ -72,44 +77,83 @@ def _metric_overhead(uri: str, n_single: int, n_batch: int) -> dict:
             "s_per_metric_batched": batched}
 
 
+def summarise(sweeps: list[dict], overhead: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Per launcher and store over the repeats: wall time and jobs/min (median [min, max]), the
+    ratio to `basic` of the same repeat, and the worst check; per store the overhead's spread."""
+    base = {s["repeat"]: s["jobs_per_min"] for s in sweeps if s["launcher"] == "basic"}
+    rows = []
+    for key in dict.fromkeys((s["launcher"], s["store"]) for s in sweeps):
+        rs = [s for s in sweeps if (s["launcher"], s["store"]) == key]
+        rows.append({"launcher": key[0], "store": key[1], "jobs": rs[0]["jobs"], "repeats": len(rs),
+                     "wall_s": spread([r["wall_s"] for r in rs]),
+                     "jobs_per_min": spread([r["jobs_per_min"] for r in rs]),
+                     "x_basic": spread([r["jobs_per_min"] / base[r["repeat"]] for r in rs]),
+                     "children_finished_min": min(r["children_finished"] for r in rs),
+                     "left_running_max": max(r["left_running"] for r in rs)})
+    over = []
+    for store in dict.fromkeys(o["store"] for o in overhead):
+        os_ = [o for o in overhead if o["store"] == store]
+        over.append({"store": store, "repeats": len(os_),
+                     "ms_per_metric_single": spread([o["s_per_metric_single"] * 1e3 for o in os_]),
+                     "ms_per_metric_batched": spread([o["s_per_metric_batched"] * 1e3 for o in os_])})
+    return rows, over
+
+
 def _print_tables(sweeps: list[dict], overhead: list[dict]) -> None:
-    base = next(s["jobs_per_min"] for s in sweeps if s["launcher"] == "basic")
-    print(f"\n{'launcher':<15} {'store':<7} {'jobs':>4} {'wall_s':>7} {'jobs/min':>9} {'x basic':>8} "
+    rows, over = summarise(sweeps, overhead)
+    print(f"\n{'launcher':<15} {'store':<7} {'jobs':>4} {'wall_s':>7} {'jobs/min':>9} {'x basic':>20} "
           f"{'finished':>9} {'RUNNING':>8}")
-    for s in sweeps:
-        print(f"{s['launcher']:<15} {s['store']:<7} {s['jobs']:>4} {s['wall_s']:>7.1f} {s['jobs_per_min']:>9.1f} "
-              f"{s['jobs_per_min'] / base:>8.2f} {s['children_finished']:>9} {s['left_running']:>8}")
-    print(f"\n{'store':<7} {'ms/metric, 1 per call':>22} {'ms/metric, batched':>19}")
-    for o in overhead:
-        print(f"{o['store']:<7} {o['s_per_metric_single'] * 1e3:>22.3f} {o['s_per_metric_batched'] * 1e3:>19.4f}")
+    for r in rows:
+        print(f"{r['launcher']:<15} {r['store']:<7} {r['jobs']:>4} {r['wall_s']['median']:>7.1f} "
+              f"{r['jobs_per_min']['median']:>9.1f} {_sp(r['x_basic'], '.2f'):>20} "
+              f"{r['children_finished_min']:>9} {r['left_running_max']:>8}")
+    print(f"\n{'store':<7} {'ms/metric, 1 per call':>24} {'ms/metric, batched':>26}")
+    for o in over:
+        one, bat = o["ms_per_metric_single"], o["ms_per_metric_batched"]
+        print(f"{o['store']:<7} {_sp(one, '.3f'):>24} {_sp(bat, '.4f'):>26}")
 
 
-def main(json_path: str | None = None, quick: bool = False) -> dict:
+def _sp(s: dict, fmt: str) -> str:
+    return f"{s['median']:{fmt}}" if s["n"] == 1 else f"{s['median']:{fmt}} [{s['min']:{fmt}}, {s['max']:{fmt}}]"
+
+
+def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
     jobs = 4 if quick else JOBS
+    repeats = repeats or (1 if quick else DEFAULT_REPEATS)
     launchers = ["basic", "joblib"]
     if importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is not None:
         launchers.append("submitit_local")
     load0 = os.getloadavg()
-    command = "hev bench scale" + (" --quick" if quick else "") + (f" --json {json_path}" if json_path else "")
+    command = (f"hev bench scale{' --quick' if quick else ''} --repeats {repeats}"
+               + (f" --json {json_path}" if json_path else ""))
     print(f"machine: {cpu_name()}, Python {sys.version.split()[0]}")
     print(f"command: {command}   load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+    sweeps, overhead = [], []
+    t_start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         where = Path(tmp)
         sqlite = f"sqlite:///{where / 'mlflow.db'}"
-        sweeps = [_sweep(where, name, sqlite, jobs) for name in launchers]
-        overhead = [_metric_overhead(sqlite, 50 if quick else 200, 5000)]
         proc, url = server.start(server.free_port(), f"sqlite:///{where / 'server.db'}", where / "artifacts",
                                  log_file=where / "server.log")
         try:
-            sweeps.append(_sweep(where, "joblib", url, jobs))
-            overhead.append(_metric_overhead(url, 50 if quick else 200, 5000))
+            for r in range(repeats):
+                sweeps += [_sweep(where, name, sqlite, jobs, r) for name in launchers]
+                sweeps.append(_sweep(where, "joblib", url, jobs, r))
+                overhead.append(_metric_overhead(sqlite, 50 if quick else 200, 5000))
+                overhead.append(_metric_overhead(url, 50 if quick else 200, 5000))
+                done = time.perf_counter() - t_start
+                eta = done / (r + 1) * (repeats - r - 1)
+                print(f"  repeat {r + 1}/{repeats} done ({done:.0f} s, ETA {eta:.0f} s)", flush=True)
         finally:
             server.stop(proc)
     _print_tables(sweeps, overhead)
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
-    figures = {"machine": cpu_name(), "command": command, "quick": quick, "load_average_before": load0,
-               "load_average_after": load1, "sweeps": sweeps, "tracking_overhead": overhead}
+    print(f"{repeats} repeat(s); wall_s and jobs/min: the median; x basic: the ratio per repeat, median [min, max]")
+    rows, over = summarise(sweeps, overhead)
+    figures = {"machine": cpu_name(), "command": command, "quick": quick, "repeats": repeats,
+               "load_average_before": load0, "load_average_after": load1, "sweeps": sweeps,
+               "tracking_overhead": overhead, "summary": {"sweeps": rows, "tracking_overhead": over}}
     if json_path:
         write_json_atomic(Path(json_path), figures)
         print(f"wrote {json_path}")
