@@ -39,10 +39,10 @@ def _same_colours(names, all_names=None):
     return plt.rc_context({"axes.prop_cycle": cycler(color=[col[n] for n in names])})
 
 
-def soc_figure(trajectories: dict[str, pd.DataFrame], path: Path, cycle: str) -> Path:
-    """Seed Fig. 7/9: SoC of every method on one axis."""
+def soc_figure(trajectories: dict[str, pd.DataFrame], path: Path, cycle: str, seed_fig: str = "Fig. 7/9") -> Path:
+    """Seed Fig. 7/9 (Fig. 4 on UDDS): SoC of every method on one axis."""
     with _same_colours(list(trajectories)):
-        return plot_soc(trajectories, path, f"SoC of each method on {cycle} (seed Fig. 7/9)")
+        return plot_soc(trajectories, path, f"SoC of each method on {cycle} (seed {seed_fig})")
 
 
 def power_split_figure(name: str, traj: pd.DataFrame, dp_traj: pd.DataFrame, path: Path, cycle: str,

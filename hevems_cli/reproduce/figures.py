@@ -34,7 +34,10 @@ def trajectory_figures(rows: list[dict], cycle: str, fig_dir: Path, prefix: str,
     trajs = _pick(rows, seeds[0] if seeds else None)
     if "dp" not in trajs:
         return []
-    figs = [F.soc_figure(trajs, fig_dir / f"{prefix}_soc_{cycle}.png", f"{cycle}, seed {seeds[0] if seeds else '-'}")]
+    # the seed's figure numbers: Fig. 4/5 on UDDS (against DP), Fig. 9/10 on the unseen cycle
+    seed_fig = "Fig. 4" if prefix.startswith("fig4") else "Fig. 9"
+    figs = [F.soc_figure(trajs, fig_dir / f"{prefix}_soc_{cycle}.png", f"{cycle}, seed {seeds[0] if seeds else '-'}",
+                         seed_fig)]
     for name in trajs:
         if name in ("dp", "rule", "ecms"):
             continue
