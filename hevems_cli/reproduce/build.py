@@ -68,32 +68,28 @@ def _budget_steps(cfg, out: Path) -> list[Step]:
     return steps
 
 
-def _ablation_step(cfg, out: Path) -> Step | None:
-    a = cfg.ablations
-    if not a.enabled or not a.variants:
+def _variant_step(cfg, out: Path, group: str, agents) -> Step | None:
+    """Training of each variant of config group `group` (conf/ablation/, conf/sensitivity/): its
+    section of the profile names the variants, the budget and the seeds; each job is labelled."""
+    v = cfg.ablations if group == "ablation" else cfg.sensitivity
+    if not v.enabled or not v.variants:
         return None
-    b = cfg.budgets[a.budget]
-    axis = Axis("+ablation", tuple(a.variants), "", "${hydra:runtime.choices.ablation}")
-    step, ep = _train_step(cfg, "train_ablation", out, [a.agent], a.seeds, list(b.overrides), a.budget, "ablation",
-                           {"budget": a.budget}, axis)
-    step = _finish_train(cfg, step, float(b.episodes), a.budget)
+    b = cfg.budgets[v.budget]
+    axis = Axis(f"+{group}", tuple(v.variants), "", f"${{hydra:runtime.choices.{group}}}")
+    step, _ = _train_step(cfg, f"train_{group}", out, agents, v.seeds, list(b.overrides), v.budget, group,
+                          {"budget": v.budget}, axis)
+    step = _finish_train(cfg, step, float(b.episodes), v.budget)
     for j in step.jobs:
-        j.labels["variant"] = j.values["+ablation"]
+        j.labels["variant"] = j.values[f"+{group}"]
     return step
+
+
+def _ablation_step(cfg, out: Path) -> Step | None:
+    return _variant_step(cfg, out, "ablation", [cfg.ablations.agent])
 
 
 def _sensitivity_step(cfg, out: Path) -> Step | None:
-    s = cfg.sensitivity
-    if not s.enabled or not s.variants:
-        return None
-    b = cfg.budgets[s.budget]
-    axis = Axis("+sensitivity", tuple(s.variants), "", "${hydra:runtime.choices.sensitivity}")
-    step, ep = _train_step(cfg, "train_sensitivity", out, s.agents, s.seeds, list(b.overrides), s.budget,
-                           "sensitivity", {"budget": s.budget}, axis)
-    step = _finish_train(cfg, step, float(b.episodes), s.budget)
-    for j in step.jobs:
-        j.labels["variant"] = j.values["+sensitivity"]
-    return step
+    return _variant_step(cfg, out, "sensitivity", cfg.sensitivity.agents)
 
 
 def _policies(steps: list[Step]) -> list[str]:
