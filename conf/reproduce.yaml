@@ -9,7 +9,7 @@ train_cycle: cycle1
 dp_cycles: [udds, cycle1]
 # the first is the unseen cycle of Table 3 (cycle2); udds carries Fig. 4/5. Not us06: the Prius
 # cannot deliver its demand at 4 steps (t=573-577 s: 59-68 kW asked, 50-60 kW deliverable), so
-# `hev eval cycle=us06` stops unless problem.trace_miss=true clips it (docs/eval.md)
+# `hev eval cycle=us06` stops unless problem.trace_miss=true clips it (docs/dp.md)
 eval_cycles: [cycle2, udds, hwfet, wltc_class3b, la92]
 agents: [ddpg_expert, ddpg, dql]
 seeds: [0, 1, 2]

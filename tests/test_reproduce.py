@@ -178,3 +178,21 @@ def test_multi_trip_compares_each_held_out_trip_by_training_set(tmp_path):
     s = mt["summary"][f"{agent}|cycle1"]
     assert s["pct_of_dp_median"] == 90.0 and s["soc_final_min"] == 0.55
     assert mt["summary"][f"{agent}|multi-trip"]["pct_of_dp_min"] == 80.0
+
+
+@pytest.mark.parametrize("profile", ["full", "quick"])
+def test_every_cycle_a_profile_evaluates_is_feasible_for_its_vehicles(profile):
+    # an eval job stops on a cycle the powertrain cannot follow (InfeasibleCycleError): the full
+    # profile once listed US06, which the Prius misses at 4 steps, and failed after 27 minutes
+    from hevems_cli.configs import compose_typed
+    from hevems_cli.cycles import resolve_cycle
+    from hevems_cli.model.api import prepare_steps
+    from hevems_cli.model.build import build_powertrain
+
+    cfg = load_profile(profile, [])
+    variants = [[]] + ([[f"+sensitivity={v}"] for v in cfg.sensitivity.variants] if cfg.sensitivity.enabled else [])
+    for extra in variants:
+        pt = build_powertrain(compose_typed("eval", ["cycle=cycle2", *extra]).vehicle)
+        cycles = [*cfg.eval_cycles, cfg.train_cycle] + ([cfg.sensitivity.eval_cycle] if extra else [])
+        for name in cycles:
+            assert prepare_steps(pt, resolve_cycle(name), trace_miss=True).trace_misses == 0, (extra, name)
