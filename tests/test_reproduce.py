@@ -196,3 +196,20 @@ def test_every_cycle_a_profile_evaluates_is_feasible_for_its_vehicles(profile):
         cycles = [*cfg.eval_cycles, cfg.train_cycle] + ([cfg.sensitivity.eval_cycle] if extra else [])
         for name in cycles:
             assert prepare_steps(pt, resolve_cycle(name), trace_miss=True).trace_misses == 0, (extra, name)
+
+
+def test_results_page_figures_are_copied_beside_it_and_stale_ones_removed(tmp_path):
+    from hevems_cli.reproduce.report import _copy_figures
+
+    run = tmp_path / "out" / "figures"
+    run.mkdir(parents=True)
+    figs = []
+    for name in ("fig4_5_soc_udds.png", "fig7_8_rewards.png"):
+        (run / name).write_bytes(name.encode())
+        figs.append(run / name)
+    dest = tmp_path / "docs" / "figures" / "results"
+    dest.mkdir(parents=True)
+    (dest / "fig_old.png").write_bytes(b"old")
+    copied = _copy_figures(figs, dest)
+    assert sorted(p.name for p in dest.iterdir()) == ["fig4_5_soc_udds.png", "fig7_8_rewards.png"]
+    assert [p.read_bytes() for p in copied] == [b"fig4_5_soc_udds.png", b"fig7_8_rewards.png"]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import platform
+import shutil
 import subprocess
 import time
 from pathlib import Path
@@ -199,7 +200,8 @@ def _provenance(cfg, out: Path, wall_s: float, walls: dict) -> dict:
             "wall_s_this_invocation": wall_s, "out": str(out)}
 
 
-def markdown(res: dict, figs: list[Path], out: Path) -> str:
+def markdown(res: dict, figs: list[str], out: Path) -> str:
+    """The results page; `figs`: the figures' paths relative to where the page is written."""
     p = res["provenance"]
     total = sum(v for v in res["step_wall_s"].values() if v)
     lines = [f"# Reproducing the seed's experiments: profile `{p['profile']}`", "",
@@ -223,8 +225,8 @@ def markdown(res: dict, figs: list[Path], out: Path) -> str:
               "## Ablations (ddpg_expert, one guidance piece off)", "", *ablations_md(res["ablations"]), "",
               "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", "", *sensitivity_md(res["sensitivity"], res["cycles"].get(res.get("sensitivity_cycle") or "")), "",
               "## Stable-Baselines3 side by side", "", *peers_md(res["peers"]), "",
-              "## Figures", "", "PNG files written by the run (not in the repository; the command above makes them):", "",
-              *[f"- `{f}`" for f in figs], ""]
+              "## Figures", "", f"PNG files written by the run (under `{p['out']}/figures/`):", "",
+              *[f"![{Path(f).stem}]({f})\n" for f in figs]]
     return "\n".join(lines)
 
 
@@ -259,11 +261,29 @@ def write_all(cfg, steps, notes, out: Path, wall_s: float, walls: dict, docs: Pa
     figs = write_figures(res, rows_by_cycle, out)
     res["figures"] = [str(f.relative_to(out)) for f in figs]
     write_json_atomic(out / "results.json", res)
-    md = markdown(res, figs, out)
+    md = markdown(res, [str(f.relative_to(out)) for f in figs], out)
     written = [out / "results.json", _write_text(out / "results.md", md)]
     if docs is not None:
-        written.append(_write_text(docs, md))
+        # the page's figures go beside it (docs/figures/results/), so the committed page shows them
+        fig_dir = docs.parent / "figures" / docs.stem
+        docs_figs = _copy_figures(figs, fig_dir)
+        written.append(_write_text(docs, markdown(res, [str(f.relative_to(docs.parent)) for f in docs_figs], out)))
     return written
+
+
+def _copy_figures(figs: list[Path], fig_dir: Path) -> list[Path]:
+    """`figs` into `fig_dir` (each through a temporary file), the PNGs of an earlier run removed."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    copied = []
+    for f in figs:
+        dest = fig_dir / f.name
+        tmp = dest.with_name(f".{dest.name}.tmp")
+        shutil.copyfile(f, tmp)
+        tmp.replace(dest)
+        copied.append(dest)
+    for stale in set(fig_dir.glob("*.png")) - set(copied):
+        stale.unlink()
+    return copied
 
 
 def _write_text(path: Path, text: str) -> Path:
