@@ -244,16 +244,32 @@ def _run_task(task: tuple[str, str, str, int, int]) -> dict:
 
 def run_tasks(tasks: list[tuple[str, str, str, int, int]], episodes: int, jobs: int) -> list[dict]:
     """The rows of `tasks` in their order: in this process, or `jobs` worker processes at once (one
-    run per core, each on one thread: every run's wall time is one core's, as in a serial run)."""
+    run per core, each on one thread: every run's wall time is one core's, as in a serial run).
+    A line per finished run, with an ETA from the runs so far."""
+    t0 = time.perf_counter()
+    rows: list[dict | None] = [None] * len(tasks)
+
+    def report(i: int, row: dict) -> None:
+        rows[i] = row
+        done = sum(r is not None for r in rows)
+        left = (time.perf_counter() - t0) / done * (len(tasks) - done)
+        print(f"  run {done}/{len(tasks)}: {row['method']} ({row['settings']}) {row['wall_s']:.0f} s; "
+              f"ETA {left / 60:.1f} min", file=sys.stderr, flush=True)
+
     if jobs <= 1:
         _worker_init(episodes)
-        return [_run_task(t) for t in tasks]
+        for i, t in enumerate(tasks):
+            report(i, _run_task(t))
+        return rows
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init,
                              initargs=(episodes,)) as pool:
-        return list(pool.map(_run_task, tasks))
+        futures = {pool.submit(_run_task, t): i for i, t in enumerate(tasks)}
+        for f in as_completed(futures):
+            report(futures[f], f.result())
+    return rows
 
 
 def main(json_path: str | None = None, quick: bool = False, episodes: int | None = None, jobs: int = 1) -> dict:
