@@ -135,7 +135,7 @@ def run_step(step: P.Step, out: Path, env: dict, log, progress: bool) -> float:
     missing = [j.name for j in todo if not (j.dir / "summary.json").exists()]
     for j in todo:
         if j.name not in missing:
-            P.mark_done(j, step, wall)
+            P.mark_done(j, step, wall, P.head_commit())
     if missing:
         raise StepFailed(f"step {step.name}: no summary.json for {', '.join(missing)} (see {logfile})")
     return wall

@@ -213,3 +213,15 @@ def test_results_page_figures_are_copied_beside_it_and_stale_ones_removed(tmp_pa
     copied = _copy_figures(figs, dest)
     assert sorted(p.name for p in dest.iterdir()) == ["fig4_5_soc_udds.png", "fig7_8_rewards.png"]
     assert [p.read_bytes() for p in copied] == [b"fig4_5_soc_udds.png", b"fig7_8_rewards.png"]
+
+
+def test_each_job_records_the_commit_it_ran_at_and_the_page_says_which(tmp_path):
+    from hevems_cli.reproduce.report import _jobs_ran_at
+
+    steps = _plan(tmp_path)
+    dp = steps[0]
+    P.mark_done(dp.jobs[0], dp, 1.0, "abc1234")
+    _finish(dp.jobs[1], dp)  # a job recorded without a commit (before this was recorded)
+    assert P.job_commits(steps) == {"abc1234": 1, "": 1}
+    assert _jobs_ran_at(P.job_commits(steps)) == " Jobs ran at commit abc1234 (1 job); 1 job(s) before their commit was recorded."
+    assert _jobs_ran_at({}) == ""

@@ -107,11 +107,36 @@ def pending(step: Step) -> list[Job]:
     return [j for j in step.jobs if not is_done(j)]
 
 
-def mark_done(job: Job, step: Step, wall_s: float) -> None:
+def head_commit() -> str:
+    """The short commit of the working tree's HEAD ("" outside a git checkout)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def mark_done(job: Job, step: Step, wall_s: float, commit: str = "") -> None:
+    """Record `job` as finished: its hash (what a re-run compares) and the commit it ran at."""
     from hevems_cli.io import write_json_atomic  # lazy: pandas (the plan itself needs none)
 
     write_json_atomic(job.dir / STEP_FILE, {"hash": job.hash, "stage": step.stage, "args": step.args,
-                                            "values": job.values, "labels": job.labels, "step_wall_s": wall_s})
+                                            "values": job.values, "labels": job.labels, "step_wall_s": wall_s,
+                                            "commit": commit})
+
+
+def job_commits(steps: list[Step]) -> dict[str, int]:
+    """Commit -> number of finished jobs of `steps` that ran at it ("" for jobs recorded without one)."""
+    out: dict[str, int] = {}
+    for step in steps:
+        for job in step.jobs:
+            f = job.dir / STEP_FILE
+            if f.exists():
+                c = json.loads(f.read_text()).get("commit", "")
+                out[c] = out.get(c, 0) + 1
+    return out
 
 
 def sweep_groups(step: Step, jobs: list[Job]) -> list[list[Job]]:

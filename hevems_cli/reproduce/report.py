@@ -7,12 +7,12 @@ from __future__ import annotations
 import os
 import platform
 import shutil
-import subprocess
 import time
 from pathlib import Path
 
 from hevems_cli.io import write_json_atomic
 from hevems_cli.reproduce import figures as RF
+from hevems_cli.reproduce import plan as P
 from hevems_cli.reproduce.collect import collect
 
 # seed Table 3 ("Equivalent Fuel Consumption for Different DRL Methods", on the real-world cycle;
@@ -186,16 +186,13 @@ def readings(res: dict) -> list[str]:
     return out
 
 
-def _provenance(cfg, out: Path, wall_s: float, walls: dict) -> dict:
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
+def _provenance(cfg, out: Path, wall_s: float, walls: dict, steps=()) -> dict:
+    commit = P.head_commit()
     from hevems_cli.bench import cpu_name  # lazy: torch
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return {"profile": str(cfg.name), "commit": commit, "machine": cpu_name(), "load_at_report": load,
+    return {"profile": str(cfg.name), "commit": commit, "job_commits": P.job_commits(list(steps)),
+            "machine": cpu_name(), "load_at_report": load,
             "python": platform.python_version(), "date": time.strftime("%Y-%m-%d %H:%M %Z"),
             "wall_s_this_invocation": wall_s, "out": str(out)}
 
@@ -207,7 +204,8 @@ def markdown(res: dict, figs: list[str], out: Path) -> str:
     lines = [f"# Reproducing the seed's experiments: profile `{p['profile']}`", "",
              f"*Made by `hev experiment reproduce{' --quick' if p['profile'] == 'quick' else ''}` on {p['machine']}, "
              f"{p['date']}, commit {p['commit']}; steps' wall time {total / 60:.1f} min "
-             f"(this invocation {p['wall_s_this_invocation'] / 60:.1f} min). Output: `{p['out']}`.*", ""]
+             f"(this invocation {p['wall_s_this_invocation'] / 60:.1f} min). Output: `{p['out']}`."
+             f"{_jobs_ran_at(p.get('job_commits') or {})}*", ""]
     if p["profile"] == "quick":
         lines += ["**Quick profile: a tiny budget (a few episodes, 1 seed) that checks the pipeline end to end. "
                   "Its figures are not results; `make reproduce` runs the full profile.**", ""]
@@ -228,6 +226,18 @@ def markdown(res: dict, figs: list[str], out: Path) -> str:
               "## Figures", "", f"PNG files written by the run (under `{p['out']}/figures/`):", "",
               *[f"![{Path(f).stem}]({f})\n" for f in figs]]
     return "\n".join(lines)
+
+
+def _jobs_ran_at(commits: dict[str, int]) -> str:
+    """' Jobs ran at commit A (n jobs), B (m jobs).' (a re-run skips finished jobs: several commits)."""
+    known = [f"{c} ({n} job{'s' if n != 1 else ''})" for c, n in commits.items() if c]
+    unknown = commits.get("", 0)
+    if not known and not unknown:
+        return ""
+    text = f" Jobs ran at commit {', '.join(known)}" if known else " Jobs ran"
+    if unknown:
+        text += f"{'; ' if known else ' '}{unknown} job(s) before their commit was recorded"
+    return text + "."
 
 
 def _powertrain(cycle: str):
@@ -257,7 +267,7 @@ def write_all(cfg, steps, notes, out: Path, wall_s: float, walls: dict, docs: Pa
     res, rows_by_cycle = collect(steps, out, peers_note)
     res["cut"] = notes
     res["sensitivity_cycle"] = str(cfg.sensitivity.eval_cycle)
-    res["provenance"] = _provenance(cfg, out, wall_s, walls)
+    res["provenance"] = _provenance(cfg, out, wall_s, walls, steps)
     figs = write_figures(res, rows_by_cycle, out)
     res["figures"] = [str(f.relative_to(out)) for f in figs]
     write_json_atomic(out / "results.json", res)
