@@ -85,8 +85,9 @@ def check_block(block: Block, runs: Runs, root: Path) -> list[str]:
 
 def write_block(block: Block, runs: Runs, root: Path) -> bool:
     path = root / block.path
+    body = render(block, runs)  # minutes for a slow block: the file is read after, edits made meanwhile kept
     text = path.read_text(encoding="utf-8")
-    new = markers.replace_block(text, block.name, render(block, runs), str(path))
+    new = markers.replace_block(text, block.name, body, str(path))
     if new != text:
         atomic_write(path, lambda tmp: tmp.write_text(new, encoding="utf-8"))
     return new != text
