@@ -143,7 +143,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
                 overhead.append(_metric_overhead(url, 50 if quick else 200, 5000))
                 done = time.perf_counter() - t_start
                 eta = done / (r + 1) * (repeats - r - 1)
-                print(f"  repeat {r + 1}/{repeats} done ({done:.0f} s, ETA {eta:.0f} s)", flush=True)
+                print(f"  repeat {r + 1}/{repeats} done ({done:.0f} s, ETA {eta:.0f} s)", file=sys.stderr, flush=True)
         finally:
             server.stop(proc)
     _print_tables(sweeps, overhead)
