@@ -33,6 +33,7 @@ from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
+from hevems_cli.model.equivalence import kinetic_soc_per_m2ps2
 
 PIN_TOL = 2e-4
 # docs/dp.md "Grid refinement": the default DP grid's cost is within 0.1 % of the finest grid's,
@@ -168,6 +169,37 @@ def test_rollout_keeps_the_chosen_power_and_the_hard_window_holds(pt):
     assert soc_next[traction].min() >= 0.58 - 1e-12
 
 
+def test_kinetic_soc_is_the_vehicles_kinetic_energy_over_the_battery_energy():
+    """m v^2 / 2 over Q V_oc, from the vehicle config's own fields (hand calculation)."""
+    cfg = replace(VehicleConfig(), battery_voc_v=200.0, battery_capacity_ah=8.0, mass_kg=1500.0)
+    # 1500 kg at 20 m/s: 300 kJ; 8 Ah at 200 V: 5.76 MJ
+    assert kinetic_soc_per_m2ps2(build_powertrain(cfg)) * 20.0 ** 2 == pytest.approx(300e3 / 5.76e6, rel=1e-12)
+
+
+def test_kinetic_fraction_lowers_the_price_by_kp_times_the_kinetic_charge(pt):
+    """Every step from the same SoC: the chosen power is the argmin at lambda - k_p f c v1^2, so it is
+    never above the textbook controller's (the argmin of fuel - lambda dSoC moves down with lambda),
+    and equal where the step ends at rest."""
+    steps = _steps(pt, "udds")
+    base = EcmsConfig(k_window=0.0)
+    kin = replace(base, kinetic_fraction=0.6)
+    plain, antic = (ecms_policy(c, pt, steps, ProblemConfig()) for c in (base, kin))
+    c = kinetic_soc_per_m2ps2(pt)
+    out = K.new_split_buffer()
+    lower = 0
+    for k in np.flatnonzero(steps.p_demand_w > 0):
+        soc = 0.6
+        lam = ecms_lambda(soc, plain.lambda0_g_per_soc, base.k_p, 0.6, 0.0, base.soc_low, base.soc_high) \
+            - base.k_p * 0.6 * c * steps.v1_mps[k] ** 2
+        want = ecms_engine_power(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], steps.dt_s[k], soc,
+                                 lam, base.grid_step_w, False, base.soc_low, base.soc_high, out)
+        got, ref = antic(k, soc), plain(k, soc)
+        assert got == max(want, 0.0)
+        assert got <= ref
+        lower += got < ref
+    assert lower > 0
+
+
 def test_lambda0_from_dp_is_dp_slope(pt):
     problem = ProblemConfig()
     cfg = EcmsConfig(lambda0_source="dp", lambda0_cycle="hwfet", dp=replace(DP_GRID))
@@ -181,6 +213,7 @@ def test_lambda0_from_dp_is_dp_slope(pt):
     (dict(soc_low=0.7, soc_high=0.6), "ecms.soc_low"),
     (dict(lambda0_source="magic"), "ecms.lambda0_source"),
     (dict(lambda0_source="value"), "ecms.lambda0_g_per_soc"),
+    (dict(kinetic_fraction=1.5), "ecms.kinetic_fraction"),
 ])
 def test_bad_values_are_one_line_errors(bad, needle):
     with pytest.raises(HevError, match=needle):

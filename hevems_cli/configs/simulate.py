@@ -52,6 +52,9 @@ class EcmsConfig:
     lambda0_dp_offsets: list[float] = field(default_factory=lambda: [-0.02, 0.0, 0.02])
     # feedback on SoC_ref - SoC, g per unit SoC per unit SoC
     k_p: float = 2000.0
+    # share of the kinetic energy a stop returns to the battery, counted as stored charge by the
+    # feedback (0: textbook A-ECMS; about 0.6 on cycle1 with this model, docs/controllers.md)
+    kinetic_fraction: float = 0.0
     # SoC window: beyond [soc_low, soc_high] lambda gets k_window * distance (soft); with
     # hard_window, powers that would leave the window are not candidates (unless none is left)
     soc_low: float = 0.5

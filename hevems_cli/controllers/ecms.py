@@ -8,11 +8,14 @@ At every step, from the actual SoC, the engine power is
 over the powers the model can serve at that SoC (`powertrain.step_outcome`, the same kernel every
 controller and DP use), with the adaptive equivalence factor (g per unit SoC)
 
-    lambda = lambda_0 + k_p * (SoC_ref - SoC)
+    lambda = lambda_0 + k_p * (SoC_ref - SoC - kinetic_fraction * m v^2 / (2 Q V_oc))
              + k_window * (max(soc_low - SoC, 0) - max(SoC - soc_high, 0)).
 
 lambda_0 comes from vehicle data (`model.equivalence.engine_g_per_soc`), from DP's fuel-final-SoC
-slope on a named cycle, or is given. With `hard_window`, candidates that would leave
+slope on a named cycle, or is given. `kinetic_fraction` > 0 (default 0, the textbook A-ECMS) counts
+the charge a stop from the speed at the end of the step would bring back as already stored, so the
+controller holds the battery lower at speed and has room for the regeneration to come (a
+velocity-dependent SoC reference; docs/controllers.md). With `hard_window`, candidates that would leave
 [soc_low, soc_high] (or move further out when already outside) are dropped unless none is left.
 """
 
@@ -30,7 +33,7 @@ from hevems_cli.dp import fuel_vs_final_soc, tradeoff_slope
 from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import CycleSteps, prepare_steps
-from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc
+from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
 from hevems_cli.paths import CONF_DIR
 
 __all__ = ["ecms_engine_power", "ecms_lambda", "ecms_policy", "resolve_lambda0"]
@@ -79,6 +82,8 @@ def check_ecms_config(cfg) -> None:
         raise HevError(f"ecms.lambda0_g_per_soc: must be > 0 with lambda0_source=value, got {cfg.lambda0_g_per_soc}")
     if not (cfg.grid_step_w > 0 and math.isfinite(cfg.grid_step_w)):
         raise HevError(f"ecms.grid_step_w: must be > 0, got {cfg.grid_step_w}")
+    if not 0.0 <= cfg.kinetic_fraction <= 1.0:
+        raise HevError(f"ecms.kinetic_fraction: must lie in [0, 1], got {cfg.kinetic_fraction}")
     for key in ("k_p", "k_window"):
         if not getattr(cfg, key) >= 0:
             raise HevError(f"ecms.{key}: must be >= 0, got {getattr(cfg, key)}")
@@ -114,10 +119,12 @@ def ecms_policy(cfg, pt, steps: CycleSteps, problem):
     args = (float(cfg.k_p), float(problem.soc_ref), float(cfg.k_window), float(cfg.soc_low), float(cfg.soc_high))
     grid, hard = float(cfg.grid_step_w), bool(cfg.hard_window)
     vbar, force, pd_, dt = steps.vbar_mps, steps.force_n, steps.p_demand_w, steps.dt_s
+    # the price's feedback sees SoC plus the charge a stop from the step's end speed brings back
+    kinetic_price = float(cfg.k_p) * float(cfg.kinetic_fraction) * kinetic_soc_per_m2ps2(pt) * steps.v1_mps ** 2
     out = np.zeros(K.SPLIT_FIELDS)
 
     def policy(k: int, soc: float) -> float:
-        lam = ecms_lambda(soc, lambda0, *args)
+        lam = ecms_lambda(soc, lambda0, *args) - kinetic_price[k]
         pe = ecms_engine_power(pt, vbar[k], force[k], pd_[k], dt[k], soc, lam, grid, hard,
                                args[3], args[4], out)
         return max(pe, 0.0)

@@ -22,6 +22,14 @@ def engine_g_per_soc(pt) -> float:
     return float(pt.q_as * voc / (eta * pt.fuel_lhv_jpg))
 
 
+def kinetic_soc_per_m2ps2(pt) -> float:
+    """SoC the vehicle's kinetic energy would be worth if all of it reached the battery, per (m/s)^2:
+    m / (2 Q V_oc). A `kinetic_fraction` of it (the share a stop recovers through the motor and
+    battery) is the charge a controller can expect back when it brakes from that speed."""
+    voc = float(np.mean(pt.bt_voc_v)) if pt.battery_table else pt.voc_v
+    return float(pt.mass_kg / (2.0 * pt.q_as * voc))
+
+
 @njit(cache=True)
 def ecms_engine_power(pt, vbar, force, pd, dt, soc, lam, grid_step_w, hard_window, soc_low, soc_high, out):
     """The grid engine power minimising fuel_g - lam * dSoC among those feasible at `soc`.
