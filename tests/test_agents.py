@@ -11,6 +11,7 @@ from numba import njit
 from hevems_cli.agents import load_policy
 from hevems_cli.agents.base import Transition
 from hevems_cli.agents.data import CycleRef, TrainingData
+from hevems_cli.agents.ddpg import ActionMap
 from hevems_cli.agents.registry import make_agent
 from hevems_cli.configs import compose_typed
 from hevems_cli.configs.common import ProblemConfig, TrackingConfig, VehicleConfig
@@ -286,3 +287,17 @@ def test_action_search_moves_a_stuck_actor_to_the_critics_better_peak():
         finals[k] = float(agent.greedy_unit(np.zeros((1, 3), np.float32))[0])
     assert finals[0] == pytest.approx(0.5, abs=0.05)
     assert finals[16] < -0.9
+
+
+@pytest.mark.parametrize("agent", ["ddpg", "ddpg_expert"])
+def test_paper_experiment_executes_the_seeds_action_set_with_an_engine_off_band(agent):
+    """experiment=paper: the executed engine powers are the seed's [0, P_max] (every power reachable,
+    no gap), and "engine off" has a share of the actor's range instead of the single point u = -1."""
+    cfg = compose_typed("train", ["experiment=paper", f"agent={agent}"])
+    a, pe_max_w = cfg.agent, 57000.0
+    amap = ActionMap(a.action_low_w, pe_max_w, a.p_on_min_w)
+    executed = np.maximum(amap.to_w(np.linspace(-1.0, 1.0, 200001)), 0.0)  # requests <= 0 run the engine off
+    assert executed.min() == 0.0 and executed.max() == pytest.approx(pe_max_w)
+    assert np.diff(np.unique(executed)).max() < 10.0  # no gap: consecutive powers 10 W apart at most
+    assert amap.u_on > -0.95  # off covers more than 2.5 % of the unit range
+    assert (a.gamma, a.memory_size, a.batch_size, a.lr_critic, a.lr_actor) == (0.95, 2000, 64, 1e-3, 1e-3)

@@ -3,7 +3,7 @@
     python tools/paper_variants.py SEEDS EPISODES WORKERS 'NAME=AGENT[:KEY=VALUE,...]' ...
 
 Each variant is `experiment=paper agent=AGENT` plus its overrides, trained on the training cycle
-of `hev bench convergence` for EPISODES episodes per seed 0..SEEDS-1, and counted by that bench's
+of `hev bench convergence` (or CYCLE=NAME) for EPISODES episodes per seed 0..SEEDS-1, and counted by that bench's
 functions (first greedy evaluation within 5 % / 3 % of DP while charge-sustaining; final gap).
 `tools/eps_mixing_probe.py` is one such set.
 """
@@ -16,7 +16,7 @@ from hevems_cli.bench import convergence as C
 
 def run(variants: dict, seeds: int, episodes: int, workers: int, journal: Path) -> str:
     os.environ["HEV_NO_PROGRESS"] = "1"
-    cycle = C._cycle_overrides(False, Path("."))
+    cycle = [f"cycle={os.environ['CYCLE']}"] if os.environ.get("CYCLE") else C._cycle_overrides(False, Path("."))
     jobs = [(agent, name, seed, [*C.job_overrides(agent, "paper", seed, episodes, cycle), *extra])
             for name, (agent, extra) in variants.items() for seed in range(seeds)]
     C.warm_dp(jobs)

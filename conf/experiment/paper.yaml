@@ -9,7 +9,7 @@ agent:
   memory_size: 2000
   batch_size: 64
   lr_critic: 0.001
-  p_on_min_w: 0.0  # DDPG's lr_actor and action_low_w: conf/experiment_agent/paper_ddpg*.yaml
+  p_on_min_w: 0.0  # no gap: every power in [0, 57] kW can be asked for. DDPG's lr_actor and off band: conf/experiment_agent/paper_ddpg*.yaml
 env:
   features: [speed, accel, soc]
   shaping: none

@@ -1,6 +1,10 @@
-# experiment=paper, DDPG-only keys (the actor): engine power in [0, 57] kW, no engine-off band.
+# experiment=paper, DDPG-only keys (the actor). The seed's actions, engine power in [0, 57] kW, with
+# the default engine-off band of the actor's range (requests in [-6, 0] kW are all "engine off", so
+# the executed powers are the seed's): the seed's linear map puts "off" at the single point u = -1,
+# and the actor then ran the engine at ~5 kW in almost every step (docs/train.md, "The seed's
+# settings": 27.5 % -> 14.4 % from DP, ddpg, cycle1, 16 episodes, median of 3 seeds).
 lr_actor: 0.001
-action_low_w: 0.0
+action_low_w: -6000.0
 # the actor's action search (docs/train.md, "The seed's settings"): not a seed setting, our remedy
 # for the actor stuck between engine off and the efficient powers under the seed's action range
 action_search: 16
