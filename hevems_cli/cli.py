@@ -218,10 +218,17 @@ def bench_peers(json_path: str = typer.Option(None, "--json", help="also write t
 def bench_convergence(json_path: str = typer.Option(None, "--json", help="also write the figures (and every run's "
                                                     "evaluations) to FILE"),
                       quick: bool = typer.Option(False, "--quick", help="2 seeds, a few episodes on a short cycle"),
-                      seeds: int = typer.Option(None, "--seeds", min=1, help="seeds per agent and signal (default 5)")) -> None:
+                      seeds: int = typer.Option(None, "--seeds", min=1, help="seeds per agent and signal (default 5)"),
+                      signals: str = typer.Option(None, "--signals", help="comma-separated: paper, default (default both)")) -> None:
     """Episodes and seconds to 5 % / 3 % of DP (charge-sustaining), final gap: ddpg_expert, ddpg, dql, bc."""
     # on demand, as `_bench`: torch and the DP kernel only for this command
-    importlib.import_module("hevems_cli.bench.convergence").main(json_path=json_path, quick=quick, seeds=seeds)
+    bench = importlib.import_module("hevems_cli.bench.convergence")
+    try:
+        bench.chosen_signals(signals)
+    except HevError as exc:
+        print(f"hev bench convergence: error: {exc}", file=sys.stderr)
+        raise typer.Exit(2) from exc
+    bench.main(json_path=json_path, quick=quick, seeds=seeds, signals=signals)
 
 
 @app.command("docs")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import pandas as pd
+import pytest
 
 from hevems_cli.bench.convergence import evaluations, first_reached, run_figures, summary_rows, table
 
@@ -83,3 +84,15 @@ def test_a_stopped_bench_keeps_its_finished_runs_in_the_journal(tmp_path):
     text = table_from_journal(journal)
     assert text == table(summary_rows([runs[2], runs[1], runs[0]]))
     assert text.index("| ddpg_expert | paper |") < text.index("| ddpg | paper |")
+
+
+def test_signals_are_chosen_by_name_in_the_benchs_order():
+    from hevems_cli.bench.convergence import SIGNALS, chosen_signals
+    from hevems_cli.errors import HevError
+
+    assert chosen_signals(None) == list(SIGNALS)
+    assert chosen_signals("default,paper") == ["paper", "default"]
+    assert chosen_signals(" paper ") == ["paper"]
+    for bad in ("papers", "paper,x", ","):
+        with pytest.raises(HevError, match="--signals"):
+            chosen_signals(bad)

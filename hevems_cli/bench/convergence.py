@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from hevems_cli.bench import cpu_name, short_cycle_csv
+from hevems_cli.errors import HevError
 from hevems_cli.io import write_json_atomic
 
 AGENTS = ("ddpg_expert", "ddpg", "dql", "bc")
@@ -229,11 +230,24 @@ def _machine() -> str:
             f"{WORKERS} runs at a time), numpy {np.__version__}, Python {platform.python_version()}")
 
 
-def main(json_path: str | None = None, quick: bool = False, seeds: int | None = None) -> dict:
+def chosen_signals(signals: str | None) -> list[str]:
+    """The signals `--signals` names (all of SIGNALS when not given), in SIGNALS' order."""
+    if not signals:
+        return list(SIGNALS)
+    names = [s.strip() for s in signals.split(",") if s.strip()]
+    unknown = [s for s in names if s not in SIGNALS]
+    if unknown or not names:
+        raise HevError(f"--signals '{signals}': each must be one of {', '.join(SIGNALS)}")
+    return [s for s in SIGNALS if s in names]
+
+
+def main(json_path: str | None = None, quick: bool = False, seeds: int | None = None,
+         signals: str | None = None) -> dict:
+    sigs = chosen_signals(signals)
     n_seeds = seeds or (2 if quick else DEFAULT_SEEDS)
     episodes = QUICK_EPISODES if quick else EPISODES
     command = ("hev bench convergence" + (" --quick" if quick else "") + (f" --seeds {seeds}" if seeds else "")
-               + (f" --json {json_path}" if json_path else ""))
+               + (f" --signals {','.join(sigs)}" if signals else "") + (f" --json {json_path}" if json_path else ""))
     where = Path(tempfile.mkdtemp(prefix="hev-bench-convergence-"))
     cycle = _cycle_overrides(quick, where)
     date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -241,7 +255,7 @@ def main(json_path: str | None = None, quick: bool = False, seeds: int | None = 
     sys.stdout.flush()
     # seed by seed: a bench stopped early has every agent and signal with fewer seeds
     jobs = [(a, sig, s, job_overrides(a, sig, s, episodes[sig], cycle))
-            for s in range(n_seeds) for sig in SIGNALS for a in AGENTS]
+            for s in range(n_seeds) for sig in sigs for a in AGENTS]
     journal = Path(json_path).with_suffix(".runs.jsonl") if json_path else where / "runs.jsonl"
     journal.unlink(missing_ok=True)
     print(f"each finished run: {journal}")
@@ -252,7 +266,7 @@ def main(json_path: str | None = None, quick: bool = False, seeds: int | None = 
     runs.sort(key=lambda r: (order[(r["agent"], r["signal"])], r["seed"]))
     wall = time.perf_counter() - t0
     rows = summary_rows(runs)
-    budget = ", ".join(f"{sig} {episodes[sig]} episodes" for sig in ("paper", "default"))
+    budget = ", ".join(f"{sig} {episodes[sig]} episodes" for sig in sigs)
     print(f"\n{n_seeds} seeds per agent and signal; budget per run (of the seed's 1000): {budget}. Thresholds: "
           f"the first greedy evaluation within 5 % / 3 % of DP (SoC-corrected) with |SoC_N - SoC_0| <= {SOC_TOLERANCE}; "
           f"median [min, max] over the runs that reached it; seconds are training time with {WORKERS} runs at a time")
