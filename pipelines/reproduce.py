@@ -4,7 +4,8 @@ make reproduce-quick): the seed's experiments end to end (issue 11).
 The plan (`hevems_cli.reproduce.build`) is printed with each step's estimated time before anything
 runs; each step is one `hev` subprocess (a Hydra multirun over agents x seeds, cycles or variants),
 its output in OUT/logs/STEP.log, one progress line per step with the time left. A job already
-finished with the same arguments is skipped: after a kill, the same command resumes. At the end
+finished with the same arguments is skipped: after a kill, the same command resumes (a skipped job
+that ran with other conf/ files, by `plan.conf_digest`, is named in a warning). At the end
 `hevems_cli.reproduce.collect` reads every summary.json and `hevems_cli.reproduce.report` writes
 OUT/results.json, OUT/results.md and OUT/figures/ (and docs/results.md for the full profile).
 Everything printed also goes to OUT/reproduce.log (safe under nohup).
@@ -133,9 +134,10 @@ def run_step(step: P.Step, out: Path, env: dict, log, progress: bool) -> float:
         stop.set()
     wall = time.perf_counter() - t0
     missing = [j.name for j in todo if not (j.dir / "summary.json").exists()]
+    commit, conf = P.head_commit(), P.conf_digest()  # once per step, not per job
     for j in todo:
         if j.name not in missing:
-            P.mark_done(j, step, wall, P.head_commit())
+            P.mark_done(j, step, wall, commit, conf)
     if missing:
         raise StepFailed(f"step {step.name}: no summary.json for {', '.join(missing)} (see {logfile})")
     return wall
@@ -146,11 +148,16 @@ def run_plan(steps: list[P.Step], out: Path, log, progress: bool = True) -> dict
     t_all = time.perf_counter()
     est_left = sum(s.estimate_s(P.pending(s)) for s in steps)
     walls: dict[str, float] = {}
+    conf = P.conf_digest()
     for i, s in enumerate(steps, 1):
         todo = P.pending(s)
         est = s.estimate_s(todo)
         if not todo:
             log(f"[{i}/{len(steps)}] {s.name}: done before, skipped ({len(s.jobs)} job(s))")
+            other = P.ran_with_other_conf(s, conf)
+            if other:
+                log(f"      warning: {len(other)} of them ran with another conf/ (same arguments, so skipped): "
+                    f"delete {s.dir} to run them with the current one")
             continue
         log(f"[{i}/{len(steps)}] {s.name}: {len(todo)} job(s), est {P.fmt_s(est)}")
         walls[s.name] = run_step(s, out, env, log, progress)

@@ -225,3 +225,23 @@ def test_each_job_records_the_commit_it_ran_at_and_the_page_says_which(tmp_path)
     assert P.job_commits(steps) == {"abc1234": 1, "": 1}
     assert _jobs_ran_at(P.job_commits(steps)) == " Jobs ran at commit abc1234 (1 job); 1 job(s) before their commit was recorded."
     assert _jobs_ran_at({}) == ""
+
+
+def test_a_job_finished_with_another_conf_is_named_when_skipped(tmp_path):
+    """The hash covers arguments, not the YAML they compose: a conf/ edit must not pass unnoticed."""
+    conf = tmp_path / "conf"
+    (conf / "experiment").mkdir(parents=True)
+    (conf / "experiment" / "paper.yaml").write_text("agent:\n  gamma: 0.95\n")
+    before = P.conf_digest(conf)
+    assert P.conf_digest(conf) == before
+    (conf / "experiment" / "paper.yaml").write_text("agent:\n  gamma: 0.99\n")
+    after = P.conf_digest(conf)
+    assert after != before
+    steps = _plan(tmp_path)
+    dp = steps[0]
+    _finish(dp.jobs[0], dp)
+    P.mark_done(dp.jobs[0], dp, 1.0, "abc1234", before)
+    _finish(dp.jobs[1], dp)  # recorded without a digest: not counted
+    assert P.is_done(dp.jobs[0])  # still skipped: same arguments
+    assert P.ran_with_other_conf(dp, after) == [dp.jobs[0].name]
+    assert P.ran_with_other_conf(dp, before) == []

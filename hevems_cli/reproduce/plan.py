@@ -118,13 +118,39 @@ def head_commit() -> str:
         return ""
 
 
-def mark_done(job: Job, step: Step, wall_s: float, commit: str = "") -> None:
-    """Record `job` as finished: its hash (what a re-run compares) and the commit it ran at."""
+def conf_digest(root: Path | None = None) -> str:
+    """A digest of every YAML file under `root` (default conf/): names and contents."""
+    if root is None:
+        from hevems_cli.paths import CONF_DIR as root
+    h = hashlib.sha256()
+    for f in sorted(Path(root).rglob("*.yaml")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def mark_done(job: Job, step: Step, wall_s: float, commit: str = "", conf: str = "") -> None:
+    """Record `job` as finished: its hash (what a re-run compares), the commit it ran at and the
+    digest of conf/ it ran with (`conf_digest`)."""
     from hevems_cli.io import write_json_atomic  # lazy: pandas (the plan itself needs none)
 
     write_json_atomic(job.dir / STEP_FILE, {"hash": job.hash, "stage": step.stage, "args": step.args,
                                             "values": job.values, "labels": job.labels, "step_wall_s": wall_s,
-                                            "commit": commit})
+                                            "commit": commit, "conf_digest": conf})
+
+
+def ran_with_other_conf(step: Step, digest: str) -> list[str]:
+    """The finished jobs of `step` recorded with a conf/ digest other than `digest`. The job hash
+    covers the arguments, not the files they compose, so such a job is skipped although its
+    configuration may differ (jobs recorded before the digest was: not counted)."""
+    out = []
+    for job in step.jobs:
+        try:
+            rec = json.loads((job.dir / STEP_FILE).read_text())
+        except (OSError, ValueError):
+            continue
+        if rec.get("conf_digest") and rec["conf_digest"] != digest:
+            out.append(job.name)
+    return out
 
 
 def job_commits(steps: list[Step]) -> dict[str, int]:

@@ -10,7 +10,7 @@ import shutil
 import time
 from pathlib import Path
 
-from hevems_cli.io import write_json_atomic
+from hevems_cli.io import atomic_write, write_json_atomic
 from hevems_cli.reproduce import figures as RF
 from hevems_cli.reproduce import plan as P
 from hevems_cli.reproduce.collect import collect
@@ -211,7 +211,9 @@ def markdown(res: dict, figs: list[str], out: Path) -> str:
                   "Its figures are not results; `make reproduce` runs the full profile.**", ""]
     lines += ["`make reproduce` (`hev experiment reproduce`, profile conf/reproduce.yaml) prints its plan with each "
               "step's estimated time, runs each step as a `hev` multirun (logs in OUT/logs/, progress in "
-              "OUT/reproduce.log) and resumes after a kill: a job finished with the same arguments is skipped. "
+              "OUT/reproduce.log) and resumes after a kill: a job finished with the same arguments is skipped "
+              "(the arguments are compared, not the conf/ files they compose: a job that ran with other conf/ "
+              "files is named in a warning; delete its folder to rerun it). "
               "`make reproduce-quick` (conf/reproduce/quick.yaml) is the same pipeline with a tiny budget. "
               "% of DP = 100 x DP's SoC-corrected fuel / the method's (docs/eval.md); Eq. 10 cost vs DP = "
               "100 x (cost / DP's cost - 1) on the same cycle, the charge-sustaining term included.", "",
@@ -286,19 +288,11 @@ def _copy_figures(figs: list[Path], fig_dir: Path) -> list[Path]:
     fig_dir.mkdir(parents=True, exist_ok=True)
     copied = []
     for f in figs:
-        dest = fig_dir / f.name
-        tmp = dest.with_name(f".{dest.name}.tmp")
-        shutil.copyfile(f, tmp)
-        tmp.replace(dest)
-        copied.append(dest)
+        copied.append(atomic_write(fig_dir / f.name, lambda tmp, src=f: shutil.copyfile(src, tmp)))
     for stale in set(fig_dir.glob("*.png")) - set(copied):
         stale.unlink()
     return copied
 
 
 def _write_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    return atomic_write(path, lambda tmp: tmp.write_text(text))
