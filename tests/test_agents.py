@@ -301,3 +301,72 @@ def test_paper_experiment_executes_the_seeds_action_set_with_an_engine_off_band(
     assert np.diff(np.unique(executed)).max() < 10.0  # no gap: consecutive powers 10 W apart at most
     assert amap.u_on > -0.95  # off covers more than 2.5 % of the unit range
     assert (a.gamma, a.memory_size, a.batch_size, a.lr_critic, a.lr_actor) == (0.95, 2000, 64, 1e-3, 1e-3)
+
+
+def _constant_net(net: torch.nn.Sequential, value: float, action_weight: float = 0.0) -> None:
+    """A critic or actor net whose output is `value` (+ action_weight * its last input, the action)."""
+    with torch.no_grad():
+        for m in net:
+            if isinstance(m, torch.nn.Linear):
+                m.weight.zero_()
+                m.bias.zero_()
+        net[-1].bias.fill_(value)
+        if action_weight:  # a linear path from the action input through the ReLU layers
+            first = net[0]
+            first.weight[0, -1] = 1.0
+            first.bias[0] = 2.0  # keeps the ReLU open for u in [-1, 1]
+            for m in list(net)[2:-1]:
+                if isinstance(m, torch.nn.Linear):
+                    m.weight[0, 0] = 1.0
+            net[-1].weight[0, 0] = action_weight
+            net[-1].bias.fill_(value - 2.0 * action_weight)
+
+
+def _handmade_batch(reward: list[float], done: list[float]) -> dict:
+    n = len(reward)
+    return {"action": np.zeros(n, np.float32), "next_obs": np.zeros((n, 3), np.float32),
+            "reward": np.asarray(reward, np.float32), "done": np.asarray(done, np.float32)}
+
+
+def test_twin_critics_bootstrap_from_the_smaller_target():
+    """Hand calculation (TD3's clipped double Q): target critics fixed at 1 and 3, critics at 0:
+    the TD error is r + gamma * min(1, 3) where the episode goes on, r where it ends."""
+    agent = make_agent(DDPGConfig(twin_critics=True, gamma=0.5, hidden=[8]), 3, 22000.0, 1)
+    for net, v in ((agent.critic.net, 0.0), (agent.critic2.net, 0.0), (agent.critic_target.net, 1.0),
+                   (agent.critic2_target.net, 3.0)):
+        _constant_net(net, v)
+    td = agent._critic_step(torch.zeros(2, 3), _handmade_batch([-2.0, -2.0], [0.0, 1.0]), torch.ones(2))
+    assert td.detach().numpy() == pytest.approx([-2.0 + 0.5 * 1.0, -2.0])
+    single = make_agent(DDPGConfig(gamma=0.5, hidden=[8]), 3, 22000.0, 1)
+    _constant_net(single.critic.net, 0.0)
+    _constant_net(single.critic_target.net, 3.0)
+    assert single._critic_step(torch.zeros(1, 3), _handmade_batch([-2.0], [0.0]), torch.ones(1)).item() \
+        == pytest.approx(-2.0 + 0.5 * 3.0)
+
+
+def test_target_policy_noise_is_clipped():
+    """The target critic is Q'(s', u) = u and the target actor gives 0: with noise far larger than
+    the clip, every smoothed target action is -clip or +clip, so every TD error is r +- gamma * clip."""
+    torch.manual_seed(0)
+    agent = make_agent(DDPGConfig(target_noise_std=100.0, target_noise_clip=0.3, gamma=0.5, hidden=[8]), 3, 22000.0, 1)
+    _constant_net(agent.critic.net, 0.0)
+    _constant_net(agent.actor_target.net, 0.0)
+    _constant_net(agent.critic_target.net, 0.0, action_weight=1.0)
+    assert agent.critic_target(torch.zeros(3, 3), torch.tensor([-1.0, 0.2, 1.0])).detach().numpy() == pytest.approx([-1.0, 0.2, 1.0])
+    td = agent._critic_step(torch.zeros(256, 3), _handmade_batch([-1.0] * 256, [0.0] * 256), torch.ones(256))
+    off = np.abs(td.detach().numpy() + 1.0)
+    assert off == pytest.approx(np.full(256, 0.5 * 0.3), abs=1e-5)
+
+
+def test_policy_delay_updates_the_actor_every_other_update():
+    rng = np.random.default_rng(0)
+    agent = make_agent(DDPGConfig(policy_delay=2, hidden=[8], learning_starts=8, batch_size=8), 3, 22000.0, 1)
+    n = 32
+    agent.replay.add(rng.standard_normal((n, 3)).astype(np.float32), rng.uniform(-1, 1, n), rng.standard_normal(n),
+                     rng.standard_normal((n, 3)).astype(np.float32), np.zeros(n))
+    changed = []
+    for _ in range(4):
+        before = [p.detach().clone() for p in agent.actor.parameters()]
+        agent.update(rng, 0.0)
+        changed.append(any(not torch.equal(b, p) for b, p in zip(before, agent.actor.parameters(), strict=True)))
+    assert changed == [False, True, False, True]

@@ -29,7 +29,13 @@ def run(variants: dict, seeds: int, episodes: int, workers: int, journal: Path) 
 def parse(spec: str) -> tuple[str, tuple[str, list[str]]]:
     name, _, rest = spec.partition("=")
     agent, _, ovs = rest.partition(":")
-    return name, (agent, [o for o in ovs.split(",") if o])
+    out: list[str] = []
+    for piece in (o for o in ovs.split(",") if o):  # a piece without "=" continues a list value
+        if "=" in piece or not out:
+            out.append(piece)
+        else:
+            out[-1] += "," + piece
+    return name, (agent, out)
 
 
 if __name__ == "__main__":

@@ -139,8 +139,14 @@ class DDPG:
         self.critic = Critic(obs_dim, list(cfg.hidden))
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
+        # TD3's second critic (agent.twin_critics): the target is the smaller of the two
+        self.critic2 = Critic(obs_dim, list(cfg.hidden)) if cfg.twin_critics else None
+        self.critic2_target = copy.deepcopy(self.critic2) if cfg.twin_critics else None
+        critics = [*self.critic.parameters(), *(self.critic2.parameters() if cfg.twin_critics else [])]
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
+        self.critic_opt = torch.optim.Adam(critics, lr=cfg.lr_critic, fused=True)
+        self.n_updates = 0
+        self._last_actor_loss = 0.0
         self.ou_state = np.zeros(num_envs)
         self.obs_dim = obs_dim
         self.replay = self.new_replay(permanent=0)
@@ -227,6 +233,10 @@ class DDPG:
         rows, batch, weights = self.replay.sample(c.batch_size, rng, beta)
         obs = torch.as_tensor(batch["obs"])
         td = self._critic_step(obs, batch, torch.as_tensor(weights))
+        self.n_updates += 1
+        if self.n_updates % c.policy_delay:  # TD3's delayed actor: critic only this update
+            self.replay.update_priorities(rows, td.detach().numpy())
+            return {"critic_loss": self._last_critic_loss, "actor_loss": self._last_actor_loss, "bc_loss": 0.0}
         pre = self.actor.net(obs).squeeze(-1)
         pi = squash(pre)
         actor_loss = self._policy_loss(obs, pi)
@@ -242,12 +252,16 @@ class DDPG:
             nn.utils.clip_grad_norm_(self.actor.parameters(), c.grad_clip)
         self.actor_opt.step()
         with torch.no_grad():  # soft target updates
-            for p, tp in zip(self.actor.parameters(), self.actor_target.parameters(), strict=True):
-                tp.lerp_(p, c.tau)
-            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
-                tp.lerp_(p, c.tau)
+            for net, target in self._target_pairs():
+                for p, tp in zip(net.parameters(), target.parameters(), strict=True):
+                    tp.lerp_(p, c.tau)
         self.replay.update_priorities(rows, td.detach().numpy())
-        return {"critic_loss": self._last_critic_loss, "actor_loss": actor_loss.item(), "bc_loss": bc_loss}
+        self._last_actor_loss = actor_loss.item()
+        return {"critic_loss": self._last_critic_loss, "actor_loss": self._last_actor_loss, "bc_loss": bc_loss}
+
+    def _target_pairs(self) -> list[tuple[nn.Module, nn.Module]]:
+        pairs = [(self.actor, self.actor_target), (self.critic, self.critic_target)]
+        return pairs + ([(self.critic2, self.critic2_target)] if self.critic2 is not None else [])
 
     def _policy_loss(self, obs: torch.Tensor, pi: torch.Tensor) -> torch.Tensor:
         """-Q(s, pi(s)) (the policy gradient), and where the search finds a better action u* (the best
@@ -284,14 +298,24 @@ class DDPG:
         u = torch.as_tensor(batch["action"])
         next_obs = torch.as_tensor(batch["next_obs"])
         with torch.no_grad():
-            target = torch.as_tensor(batch["reward"]) + c.gamma * (1.0 - torch.as_tensor(batch["done"])) \
-                * self.critic_target(next_obs, self.actor_target(next_obs))
+            next_u = self.actor_target(next_obs)
+            if c.target_noise_std > 0:  # TD3's target policy smoothing
+                eps = (torch.randn_like(next_u) * c.target_noise_std).clamp(-c.target_noise_clip, c.target_noise_clip)
+                next_u = (next_u + eps).clamp(-1.0, 1.0)
+            next_q = self.critic_target(next_obs, next_u)
+            if self.critic2 is not None:
+                next_q = torch.minimum(next_q, self.critic2_target(next_obs, next_u))
+            target = torch.as_tensor(batch["reward"]) + c.gamma * (1.0 - torch.as_tensor(batch["done"])) * next_q
         td = target - self.critic(obs, u)
         critic_loss = (w * td.pow(2)).mean()
+        if self.critic2 is not None:
+            critic_loss = critic_loss + (w * (target - self.critic2(obs, u)).pow(2)).mean()
         self.critic_opt.zero_grad()
         critic_loss.backward()
         if c.grad_clip > 0:
             nn.utils.clip_grad_norm_(self.critic.parameters(), c.grad_clip)
+            if self.critic2 is not None:
+                nn.utils.clip_grad_norm_(self.critic2.parameters(), c.grad_clip)
         self.critic_opt.step()
         self._last_critic_loss = critic_loss.item()
         return td
@@ -306,7 +330,9 @@ class DDPG:
         return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
                 "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
                 "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-                "ou_state": self.ou_state.copy(), "replay": self.replay.state_dict()}
+                "ou_state": self.ou_state.copy(), "replay": self.replay.state_dict(), "n_updates": self.n_updates,
+                **({"critic2": self.critic2.state_dict(), "critic2_target": self.critic2_target.state_dict()}
+                   if self.critic2 is not None else {})}
 
     def load_state(self, d: dict) -> None:
         self.actor.load_state_dict(d["actor"])
@@ -317,6 +343,10 @@ class DDPG:
         self.critic_opt.load_state_dict(d["critic_opt"])
         self.ou_state[...] = d["ou_state"]
         self.replay.load_state_dict(d["replay"])
+        self.n_updates = int(d.get("n_updates", 0))
+        if self.critic2 is not None:
+            self.critic2.load_state_dict(d["critic2"])
+            self.critic2_target.load_state_dict(d["critic2_target"])
 
     def export(self) -> tuple[nn.Module, dict]:
         return self.actor, {"kind": "actor", **self.amap.meta()}

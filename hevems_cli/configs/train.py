@@ -149,9 +149,19 @@ class DDPGConfig(AgentConfig):
     # default: with the default signal it measured no gain; experiment=paper turns it on, 16)
     action_search: int = 0
     action_search_weight: float = 1.0
+    # TD3's three options (Fujimoto et al. 2018; DDPG is TD3 with them off): two critics and the
+    # smaller of their targets, noise on the target action, an actor update every policy_delay
+    # critic updates (docs/train.md, "The seed's settings": measured under experiment=paper)
+    twin_critics: bool = False
+    target_noise_std: float = 0.0  # std of the target action's noise, unit action (TD3: 0.2)
+    target_noise_clip: float = 0.5
+    policy_delay: int = 1
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        _require(self.policy_delay >= 1, f"agent.policy_delay must be >= 1, got {self.policy_delay}")
+        _require(self.target_noise_std >= 0 and self.target_noise_clip >= 0,
+                 "agent.target_noise_std and agent.target_noise_clip must be >= 0")
         _require(self.action_search >= 0, f"agent.action_search must be >= 0, got {self.action_search}")
         _require(self.action_search_weight >= 0, f"agent.action_search_weight must be >= 0, got {self.action_search_weight}")
         _require(self.lr_actor > 0, f"agent.lr_actor must be > 0, got {self.lr_actor}")
