@@ -1,11 +1,13 @@
-"""The live actor against running averages of its weights, in the same run (docs/train.md, "The seed's settings").
+"""The live actor against its target, running averages of its weights and the critic's own greedy
+action, in the same run (docs/train.md, "The seed's settings").
 
     python tools/policy_average_probe.py AGENT SEED EPISODES [OVERRIDE ...]
 
 Trains `experiment=paper agent=AGENT` on cycle1 (or CYCLE=NAME) and, after every episode, moves
 exponential averages of the actor's weights towards the actor (one per rate in RATES, default
 0.05,0.1,0.2 per episode). At each greedy evaluation (`train.eval_every`) every average is scored
-like the actor (the same env, the same SoC-corrected gap to DP); one JSON line per evaluation.
+like the actor (the same env, the same SoC-corrected gap to DP), and so is the critic's argmax over
+201 unit actions; one JSON line per evaluation.
 """
 import copy
 import json

@@ -307,9 +307,9 @@ class DDPG:
                 next_q = torch.minimum(next_q, self.critic2_target(next_obs, next_u))
             target = torch.as_tensor(batch["reward"]) + c.gamma * (1.0 - torch.as_tensor(batch["done"])) * next_q
         td = target - self.critic(obs, u)
-        critic_loss = (w * td.pow(2)).mean()
+        critic_loss = self._td_loss(td, w)
         if self.critic2 is not None:
-            critic_loss = critic_loss + (w * (target - self.critic2(obs, u)).pow(2)).mean()
+            critic_loss = critic_loss + self._td_loss(target - self.critic2(obs, u), w)
         self.critic_opt.zero_grad()
         critic_loss.backward()
         if c.grad_clip > 0:
@@ -319,6 +319,11 @@ class DDPG:
         self.critic_opt.step()
         self._last_critic_loss = critic_loss.item()
         return td
+
+    @staticmethod
+    def _td_loss(td: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """The critic's loss of its TD errors (importance-weighted squared error)."""
+        return (w * td.pow(2)).mean()
 
     def _actor_loss_extra(self, obs: torch.Tensor, pi: torch.Tensor, batch: dict,
                           progress: float) -> tuple[torch.Tensor | None, float]:
