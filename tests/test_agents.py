@@ -322,10 +322,22 @@ def _constant_net(net: torch.nn.Sequential, value: float, action_weight: float =
             net[-1].bias.fill_(value - 2.0 * action_weight)
 
 
-def _handmade_batch(reward: list[float], done: list[float]) -> dict:
+def _handmade_batch(reward: list[float], done: list[float], steps: list[float] | None = None) -> dict:
     n = len(reward)
     return {"action": np.zeros(n, np.float32), "next_obs": np.zeros((n, 3), np.float32),
-            "reward": np.asarray(reward, np.float32), "done": np.asarray(done, np.float32)}
+            "reward": np.asarray(reward, np.float32), "done": np.asarray(done, np.float32),
+            "steps": np.asarray(steps if steps is not None else [1.0] * n, np.float32)}
+
+
+def test_n_step_target_discounts_by_the_steps_a_row_spans():
+    """Hand calculation (agents.nstep): target critic fixed at 4, critic at 0: a row spanning m steps
+    has the TD error R + gamma^m (1 - done) 4."""
+    agent = make_agent(DDPGConfig(n_step=3, gamma=0.5, hidden=[8]), 3, 22000.0, 1)
+    _constant_net(agent.critic.net, 0.0)
+    _constant_net(agent.critic_target.net, 4.0)
+    td = agent._critic_step(torch.zeros(3, 3), _handmade_batch([1.0, 1.0, 1.0], [0.0, 0.0, 1.0], [3.0, 1.0, 2.0]),
+                            torch.ones(3))
+    assert td.detach().numpy() == pytest.approx([1 + 0.125 * 4, 1 + 0.5 * 4, 1.0])
 
 
 def test_twin_critics_bootstrap_from_the_smaller_target():

@@ -346,3 +346,28 @@ def test_summary_cost_total_is_the_policys_eq10_cost_and_dp_cost_total_is_hev_dp
     assert res.exit_code == 0, res.output
     dp = json.loads((workdir / "dp/summary.json").read_text())
     assert s["dp_cost_total"] == pytest.approx(dp["cost_total"], rel=1e-9)
+
+
+def test_deploy_best_deploys_the_best_charge_sustaining_evaluation(workdir, small):
+    """The same seed trained twice, deploying the last network and the best evaluated one: the
+    same learning curve (the choice does not touch learning); `best` deploys the evaluation with
+    the smallest gap among those ending within +-0.02 of SoC_0 (the last when there is none), and
+    its rollout gives that evaluation's figures; `last` gives the final evaluation's."""
+    ov = small + ["agent=ddpg", "train.episodes=12", "train.num_envs=1", "train.eval_every=1"]
+    best = train(_compose(ov + ["train.deploy=best"]), workdir / "best")
+    last = train(_compose(ov + ["train.deploy=last"]), workdir / "last")
+    curve = pd.read_csv(workdir / "best" / "learning_curve.csv")
+    pd.testing.assert_frame_equal(curve.drop(columns="wall_s"),
+                                  pd.read_csv(workdir / "last" / "learning_curve.csv").drop(columns="wall_s"))
+    soc0 = _compose(ov).problem.soc_initial
+    sustaining = curve[(curve["eval_soc_final"] - soc0).abs() <= 0.02]
+    assert last["deployed_episode"] == 12
+    assert last["gap_to_dp_pct"] == pytest.approx(curve["eval_gap_to_dp_pct"].iloc[-1], rel=1e-9)
+    if sustaining.empty:
+        assert best["deployed_episode"] == 12 and best["best_sustaining_episode"] is None
+        return
+    pick = sustaining.loc[sustaining["eval_gap_to_dp_pct"].idxmin()]
+    assert best["deployed_episode"] == best["best_sustaining_episode"] == int(pick["episode"])
+    assert best["gap_to_dp_pct"] == pytest.approx(pick["eval_gap_to_dp_pct"], rel=1e-9)
+    assert best["soc_final"] == pytest.approx(pick["eval_soc_final"], abs=1e-9)
+    assert _same(_weights(workdir / "best"), _weights(workdir / "last")) == (best["deployed_episode"] == 12)

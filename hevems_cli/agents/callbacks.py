@@ -3,6 +3,7 @@ checkpoints (MLflow metric logging is the stage's: `pipelines.train.MetricLoggin
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -18,21 +19,32 @@ def crossed(every: int, before: int, after: int) -> bool:
     return after // every > before // every
 
 
+# the charge-sustaining bound of a deployable evaluation (issue 10's +-0.02 of SoC_0)
+SUSTAIN_SOC = 0.02
+
+
 class GreedyEvaluation(Callback):
     """Every `train.eval_every` episodes and after the last: the actor alone on all training
-    cycles; its totals go to the curve's last row as `eval_*`, and the first episodes within
-    5 / 3 % of DP (final SoC inside the correction's range) to `state.reached`."""
+    cycles; its totals go to the curve's last row as `eval_*`, the first episodes within
+    5 / 3 % of DP (final SoC inside the correction's range) to `state.reached`, and the
+    evaluation with the smallest gap among those within +-0.02 of SoC_0 on every cycle, with the
+    deployed network's weights, to `state.best`."""
 
     def on_round_end(self, s: Session, before: int) -> None:
         t, st = s.cfg.train, s.state
         if not (crossed(t.eval_every, before, st.episode) or st.episode >= t.episodes):
             return
-        ev = totals(greedy_eval(s.agent, s.td, s.spec, s.cfg))
+        rows = greedy_eval(s.agent, s.td, s.spec, s.cfg)
+        ev = totals(rows)
         st.curve[-1].update({f"eval_{k}": v for k, v in ev.items()})
         for pct in (5, 3):
             key = f"{pct}pct"
             if key not in st.reached and ev["gap_to_dp_pct"] <= pct and ev["soc_in_range"]:
                 st.reached[key] = {"episode": st.episode, "wall_s": st.wall_s}
+        sustains = all(abs(r["soc_final"] - s.cfg.problem.soc_initial) <= SUSTAIN_SOC for r in rows)
+        if sustains and ev["gap_to_dp_pct"] < st.best.get("gap_to_dp_pct", math.inf):  # NaN (dead end) never
+            weights = {k: v.detach().clone() for k, v in s.agent.export()[0].state_dict().items()}
+            st.best = {"episode": st.episode, "gap_to_dp_pct": ev["gap_to_dp_pct"], "weights": weights}
 
 
 class ProgressBar(Callback):

@@ -19,6 +19,7 @@ import torch
 import torch.nn as nn
 
 from hevems_cli.agents.base import Transition
+from hevems_cli.agents.nstep import NStepWindow
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DDPGConfig, NoiseKind
 
@@ -33,6 +34,15 @@ def squash(pre: torch.Tensor, tanh_at_saturation: float = TANH_AT_SATURATION) ->
     """The unit action of the actor's pre-activation: tanh rescaled to reach +-1 at |pre| = SATURATION
     (the constant is an argument: TorchScript, used by `hev export`, cannot read module globals)."""
     return (torch.tanh(pre) / tanh_at_saturation).clamp(-1.0, 1.0)
+
+
+def bootstrap_discount(cfg, batch: dict) -> torch.Tensor:
+    """gamma^m (1 - done) of the TD target, m the steps a row spans (one-step rows: gamma (1 - done),
+    computed as before n-step returns existed, so one-step runs are unchanged to the bit)."""
+    not_done = 1.0 - torch.as_tensor(batch["done"])
+    if cfg.n_step == 1:
+        return cfg.gamma * not_done
+    return torch.pow(torch.tensor(cfg.gamma, dtype=torch.float32), torch.as_tensor(batch["steps"])) * not_done
 
 
 def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
@@ -150,6 +160,7 @@ class DDPG:
         self.ou_state = np.zeros(num_envs)
         self.obs_dim = obs_dim
         self.replay = self.new_replay(permanent=0)
+        self.window = NStepWindow(cfg.n_step, cfg.gamma, num_envs) if cfg.n_step > 1 else None
 
     def new_replay(self, permanent: int) -> ReplayBuffer:
         c = self.cfg
@@ -217,11 +228,28 @@ class DDPG:
         m = t.active
         request, applied = t.request_w[m], t.applied_w[m]
         target = self.bc_target(t.expert_w[m])
-        self.replay.add(t.obs[m], self.stored_unit(request, applied), t.reward[m], t.next_obs[m], t.done[m], target)
-        moved = self.also_requested(request, applied)
+        unit, moved = self.stored_unit(request, applied), self.also_requested(request, applied)
+        if self.window is not None:  # n-step rows: the request travels with its step until the row completes
+            cols = {"obs": t.obs[m], "action": unit, "requested": np.where(moved, self.to_unit(request), np.nan),
+                    "expert": np.full(len(unit), np.nan) if target is None else target}
+            rows = self.window.push(np.flatnonzero(m), cols, t.reward[m], t.next_obs[m], t.done[m])
+            if rows is not None:
+                self._add_rows(rows)
+            return
+        self.replay.add(t.obs[m], unit, t.reward[m], t.next_obs[m], t.done[m], target)
         if moved.any():
             self.replay.add(t.obs[m][moved], self.to_unit(request[moved]), t.reward[m][moved], t.next_obs[m][moved],
                             t.done[m][moved], None if target is None else target[moved])
+
+    def _add_rows(self, rows: dict, preload: bool = False) -> None:
+        """Completed n-step rows into the replay, and a second row with the request where the
+        projection moved it (as `also_requested` does for one-step rows)."""
+        put = self.replay.preload if preload else self.replay.add
+        put(rows["obs"], rows["action"], rows["reward"], rows["next_obs"], rows["done"], rows["expert"], rows["steps"])
+        moved = np.isfinite(rows["requested"])
+        if moved.any():
+            self.replay.add(rows["obs"][moved], rows["requested"][moved], rows["reward"][moved],
+                            rows["next_obs"][moved], rows["done"][moved], rows["expert"][moved], rows["steps"][moved])
 
     def ready(self) -> bool:
         return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
@@ -305,7 +333,7 @@ class DDPG:
             next_q = self.critic_target(next_obs, next_u)
             if self.critic2 is not None:
                 next_q = torch.minimum(next_q, self.critic2_target(next_obs, next_u))
-            target = torch.as_tensor(batch["reward"]) + c.gamma * (1.0 - torch.as_tensor(batch["done"])) * next_q
+            target = torch.as_tensor(batch["reward"]) + bootstrap_discount(c, batch) * next_q
         td = target - self.critic(obs, u)
         critic_loss = self._td_loss(td, w)
         if self.critic2 is not None:

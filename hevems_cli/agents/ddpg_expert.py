@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from hevems_cli.agents.ddpg import DDPG
+from hevems_cli.agents.nstep import episode_rows
 from hevems_cli.configs.train import DDPGExpertConfig
 
 
@@ -67,8 +68,13 @@ class DDPGExpert(DDPG):
         in `reward`) become the replay's permanent rows; call before the first `store`."""
         self.replay = self.new_replay(permanent=sum(len(ep["request_w"]) for ep in episodes))
         for ep in episodes:
-            self.replay.preload(ep["obs"], self.stored_unit(ep["request_w"], ep["applied_w"]), ep["reward"],
-                                ep["next_obs"], ep["done"], self.to_unit(ep["request_w"]))
+            unit, expert = self.stored_unit(ep["request_w"], ep["applied_w"]), self.to_unit(ep["request_w"])
+            if self.window is None:
+                self.replay.preload(ep["obs"], unit, ep["reward"], ep["next_obs"], ep["done"], expert)
+            else:  # the expert's own n-step returns (its rows are the same states, one per step)
+                cols = {"obs": ep["obs"], "action": unit, "requested": np.full(len(unit), np.nan), "expert": expert}
+                self._add_rows(episode_rows(self.cfg.n_step, self.cfg.gamma, cols, ep["reward"], ep["next_obs"],
+                                            ep["done"]), preload=True)
 
     # ---------------------------------------------------------------- 4: behaviour cloning
     def bc_target(self, expert_w: np.ndarray) -> np.ndarray | None:

@@ -16,7 +16,8 @@ import torch
 import torch.nn as nn
 
 from hevems_cli.agents.base import Transition
-from hevems_cli.agents.ddpg import mlp
+from hevems_cli.agents.ddpg import bootstrap_discount, mlp
+from hevems_cli.agents.nstep import NStepWindow
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DQLConfig
 
@@ -51,6 +52,7 @@ class DQL:
         self.opt = torch.optim.Adam(self.q.parameters(), lr=cfg.lr_critic, fused=True)
         self.n_updates = 0
         self.replay = ReplayBuffer(obs_dim, cfg.memory_size, 0, cfg.prioritized, cfg.per_alpha, cfg.per_eps)
+        self.window = NStepWindow(cfg.n_step, cfg.gamma, num_envs) if cfg.n_step > 1 else None
 
     def level_index(self, request_w: np.ndarray) -> np.ndarray:
         """The requested level's index. A projected power between levels has no index of its own:
@@ -79,6 +81,13 @@ class DQL:
 
     def store(self, t: Transition) -> None:
         m = t.active
+        if self.window is not None:
+            rows = self.window.push(np.flatnonzero(m), {"obs": t.obs[m], "action": self.level_index(t.request_w[m])},
+                                    t.reward[m], t.next_obs[m], t.done[m])
+            if rows is not None:
+                self.replay.add(rows["obs"], rows["action"], rows["reward"], rows["next_obs"], rows["done"],
+                                steps=rows["steps"])
+            return
         self.replay.add(t.obs[m], self.level_index(t.request_w[m]), t.reward[m], t.next_obs[m], t.done[m])
 
     def ready(self) -> bool:
@@ -97,7 +106,7 @@ class DQL:
                 next_q = self.q_target(next_obs).gather(1, best).squeeze(1)
             else:
                 next_q = self.q_target(next_obs).max(dim=-1).values
-            target = torch.as_tensor(batch["reward"]) + c.gamma * (1.0 - torch.as_tensor(batch["done"])) * next_q
+            target = torch.as_tensor(batch["reward"]) + bootstrap_discount(c, batch) * next_q
         td = target - self.q(obs).gather(1, a.unsqueeze(1)).squeeze(1)
         loss = (torch.as_tensor(weights) * td.pow(2)).mean()
         self.opt.zero_grad()

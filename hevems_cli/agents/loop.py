@@ -32,6 +32,9 @@ class LoopState:
     wall_s: float = 0.0  # training time so far, all sessions together
     curve: list = field(default_factory=list)  # one dict per episode
     reached: dict = field(default_factory=dict)  # first episode whose greedy gap is within 5 / 3 %
+    # the charge-sustaining greedy evaluation with the smallest gap so far: episode, gap, the
+    # deployed network's weights (agents.callbacks.GreedyEvaluation; train.deploy=best deploys it)
+    best: dict = field(default_factory=dict)
 
 
 @dataclass

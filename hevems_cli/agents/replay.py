@@ -1,8 +1,9 @@
 """Experience replay: uniform, and prioritised with a sum tree (Schaul et al. 2016).
 
-Rows hold (obs, action, reward, next_obs, done, expert_action); `expert_action` is the expert's
-action for that state in the agent's action units (NaN where there is none) for the
-behaviour-cloning term. The first `permanent` rows are preloaded once (expert transitions) and
+Rows hold (obs, action, reward, next_obs, done, expert_action, steps); `expert_action` is the
+expert's action for that state in the agent's action units (NaN where there is none) for the
+behaviour-cloning term; `steps` is how many env steps the row's reward spans (1; up to n with
+n-step returns, `agents.nstep`). The first `permanent` rows are preloaded once (expert transitions) and
 never overwritten; the ring of `capacity` rows after them holds the agent's own experience.
 Sampling draws from a `numpy.random.Generator` passed in, so a checkpoint that stores the
 generator's state resumes the exact same batches.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-FIELDS = ("obs", "action", "reward", "next_obs", "done", "expert")
+FIELDS = ("obs", "action", "reward", "next_obs", "done", "expert", "steps")
 
 
 class SumTree:
@@ -66,6 +67,7 @@ class ReplayBuffer:
         self.reward = np.zeros(total, np.float32)
         self.done = np.zeros(total, np.float32)
         self.expert = np.full(total, np.nan, np.float32)
+        self.steps = np.ones(total, np.float32)
         self.n_permanent = 0  # preloaded so far
         self.ptr = 0  # next ring slot (0 .. capacity - 1)
         self.n_ring = 0
@@ -79,27 +81,28 @@ class ReplayBuffer:
     def _valid_rows(self) -> np.ndarray:
         return np.concatenate([np.arange(self.n_permanent), self.permanent + np.arange(self.n_ring)])
 
-    def _write(self, rows, obs, action, reward, next_obs, done, expert) -> None:
+    def _write(self, rows, obs, action, reward, next_obs, done, expert, steps) -> None:
         self.obs[rows], self.action[rows], self.reward[rows] = obs, action, reward
         self.next_obs[rows], self.done[rows] = next_obs, done
         self.expert[rows] = np.nan if expert is None else expert
+        self.steps[rows] = 1.0 if steps is None else steps
         if self.tree is not None:
             self.tree.set(rows, np.full(len(rows), self.max_priority ** self.alpha))
 
-    def preload(self, obs, action, reward, next_obs, done, expert=None) -> None:
+    def preload(self, obs, action, reward, next_obs, done, expert=None, steps=None) -> None:
         """Permanent rows (expert transitions), before any `add`."""
         n = len(action)
         if self.n_permanent + n > self.permanent:
             raise ValueError(f"replay: {self.n_permanent + n} permanent rows exceed the {self.permanent} reserved")
         rows = self.n_permanent + np.arange(n)
-        self._write(rows, obs, action, reward, next_obs, done, expert)
+        self._write(rows, obs, action, reward, next_obs, done, expert, steps)
         self.n_permanent += n
 
-    def add(self, obs, action, reward, next_obs, done, expert=None) -> None:
+    def add(self, obs, action, reward, next_obs, done, expert=None, steps=None) -> None:
         """A batch of transitions into the ring (oldest overwritten first)."""
         n = len(action)
         rows = self.permanent + (self.ptr + np.arange(n)) % self.capacity
-        self._write(rows, obs, action, reward, next_obs, done, expert)
+        self._write(rows, obs, action, reward, next_obs, done, expert, steps)
         self.ptr = int((self.ptr + n) % self.capacity)
         self.n_ring = min(self.capacity, self.n_ring + n)
 
@@ -138,7 +141,7 @@ class ReplayBuffer:
 
     def load_state_dict(self, d: dict) -> None:
         for f in FIELDS:
-            getattr(self, f)[...] = d[f]
+            getattr(self, f)[...] = d[f] if f in d else 1.0  # checkpoints before n-step returns: 1 step
         self.n_permanent, self.ptr, self.n_ring = int(d["n_permanent"]), int(d["ptr"]), int(d["n_ring"])
         self.max_priority = float(d["max_priority"])
         if self.tree is not None:

@@ -29,7 +29,7 @@ from hevems_cli.agents.loop import Callback, LoopState, Session, train_loop
 from hevems_cli.agents.policy import Policy
 from hevems_cli.agents.registry import make_agent
 from hevems_cli.agents.results import policy_rollouts, summarise
-from hevems_cli.configs.train import EXPERT_AGENTS, AgentName, TrainConfig
+from hevems_cli.configs.train import EXPERT_AGENTS, AgentName, Deploy, TrainConfig
 from hevems_cli.env.core import ObsSpec, VecEnv, obs_spec, play_open_loop
 from hevems_cli.env.equivalence import action_meta, implied_actions, wrap_action
 from hevems_cli.env.shaping import shape
@@ -105,8 +105,17 @@ def train(cfg: TrainConfig, callbacks: Sequence[Callback] = (), data: TrainingDa
         s.state = LoopState(**checkpoint["loop"])
         print(f"hev train: resuming {checkpoint['path']} at episode {s.state.episode}")
     stopped_early = train_loop(s, [GreedyEvaluation(), ProgressBar(), *callbacks])
+    deployed = s.state.episode
+    if cfg.train.deploy == Deploy.best and s.state.best:
+        # after the loop's last checkpoint (which keeps the last weights, to resume from): the
+        # deployed network, and so the policy written and its rollouts, become the best evaluation's
+        s.agent.export()[0].load_state_dict(s.state.best["weights"])
+        deployed = s.state.best["episode"]
     policy = Policy.from_agent(s.agent, str(cfg.agent.name), list(cfg.agent.hidden), s.spec,
                                action_meta(cfg.env, s.td.pt))
     rows, trajectories = policy_rollouts(cfg, s.td, policy)
     summary = summarise(cfg, s.td, s.state, rows, stopped_early)
+    summary["deployed_episode"] = deployed
+    summary["best_sustaining_episode"] = s.state.best.get("episode")
+    summary["best_sustaining_gap_pct"] = s.state.best.get("gap_to_dp_pct")
     return TrainResult(s.agent, s.spec, s.td, pd.DataFrame(s.state.curve), trajectories, summary, stopped_early)

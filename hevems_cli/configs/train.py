@@ -73,6 +73,11 @@ class SocCorrection(StrEnum):
     equivalence = "equivalence"
 
 
+class Deploy(StrEnum):
+    last = "last"
+    best = "best"
+
+
 class ExpertSource(StrEnum):
     dp = "dp"
     logged = "logged"
@@ -102,6 +107,9 @@ class AgentConfig:
     memory_size: int = 100000  # replay capacity (expert transitions are kept on top of it)
     learning_starts: int = 256  # transitions stored before the first update
     updates_per_step: float = 0.25  # gradient updates per environment transition
+    # n-step returns (agents.nstep; DDPG agents and DQL): a replay row spans up to n env steps
+    # (1: the one-step TD target; docs/train.md, "The seed's settings": measured under experiment=paper)
+    n_step: int = 1
     tau: float = 0.005  # soft target update (DDPG; DQL when target_update_every = 0)
     grad_clip: float = 10.0  # max gradient norm (0: off)
     # engine-on requests start at p_on_min_w (DDPG: a gap in the actor's map; DQL: the first level above 0)
@@ -120,6 +128,7 @@ class AgentConfig:
             _require(getattr(self, key) >= 1, f"agent.{key} must be >= 1, got {getattr(self, key)}")
         _require(0.0 <= self.gamma <= 1.0, f"agent.gamma must lie in [0, 1], got {self.gamma}")
         _require(0.0 < self.tau <= 1.0, f"agent.tau must lie in (0, 1], got {self.tau}")
+        _require(self.n_step >= 1, f"agent.n_step must be >= 1, got {self.n_step}")
         _require(self.updates_per_step >= 0, f"agent.updates_per_step must be >= 0, got {self.updates_per_step}")
         _require(self.learning_starts >= 0, f"agent.learning_starts must be >= 0, got {self.learning_starts}")
         _require(self.lr_critic > 0, f"agent.lr_critic must be > 0, got {self.lr_critic}")
@@ -309,6 +318,10 @@ class TrainLoopConfig:
     soc_correction_span: float = 0.1  # the DP curve is sampled over SoC_0 +- span
     soc_correction_points: int = 9
     plots: bool = field(default=True, metadata=FREE)
+    # the deployed policy: the network at the end of training (last), or the one of the greedy
+    # evaluation with the smallest gap to DP among those ending within +-0.02 of SoC_0 on every
+    # training cycle (best; the last when none did; docs/train.md, "Outputs")
+    deploy: Deploy = field(default=Deploy.last, metadata=FREE)
 
     def __post_init__(self) -> None:
         _require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
