@@ -9,6 +9,9 @@ import math
 # US MPG * L/100 km = 100 km * 3.785411784 L/gal / 1.609344 km/mi = 235.215
 MPG_TIMES_L_PER_100KM = 235.215
 G_PER_KG = 1000.0
+# charge-sustaining: |SoC_N - SoC_0| at most this (issue 10's bound; training's deployable
+# evaluations, the convergence bench and the eval reports all use it)
+CHARGE_SUSTAINING_SOC = 0.02
 
 
 def fuel_g_to_l(fuel_g: float, fuel_density_kgpl: float) -> float:

@@ -12,15 +12,12 @@ from tqdm import tqdm
 from hevems_cli.agents.checkpoint import save_checkpoint
 from hevems_cli.agents.loop import Callback, Session
 from hevems_cli.agents.results import greedy_eval, totals
+from hevems_cli.metrics import CHARGE_SUSTAINING_SOC
 
 
 def crossed(every: int, before: int, after: int) -> bool:
     """Whether a multiple of `every` episodes was reached in (before, after]."""
     return after // every > before // every
-
-
-# the charge-sustaining bound of a deployable evaluation (issue 10's +-0.02 of SoC_0)
-SUSTAIN_SOC = 0.02
 
 
 class GreedyEvaluation(Callback):
@@ -41,7 +38,7 @@ class GreedyEvaluation(Callback):
             key = f"{pct}pct"
             if key not in st.reached and ev["gap_to_dp_pct"] <= pct and ev["soc_in_range"]:
                 st.reached[key] = {"episode": st.episode, "wall_s": st.wall_s}
-        sustains = all(abs(r["soc_final"] - s.cfg.problem.soc_initial) <= SUSTAIN_SOC for r in rows)
+        sustains = all(abs(r["soc_final"] - s.cfg.problem.soc_initial) <= CHARGE_SUSTAINING_SOC for r in rows)
         if sustains and ev["gap_to_dp_pct"] < st.best.get("gap_to_dp_pct", math.inf):  # NaN (dead end) never
             weights = {k: v.detach().clone() for k, v in s.agent.export()[0].state_dict().items()}
             st.best = {"episode": st.episode, "gap_to_dp_pct": ev["gap_to_dp_pct"], "weights": weights}

@@ -19,7 +19,7 @@ import torch
 import torch.nn as nn
 
 from hevems_cli.agents.base import Transition
-from hevems_cli.agents.nstep import NStepWindow
+from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DDPGConfig, NoiseKind
 
@@ -34,15 +34,6 @@ def squash(pre: torch.Tensor, tanh_at_saturation: float = TANH_AT_SATURATION) ->
     """The unit action of the actor's pre-activation: tanh rescaled to reach +-1 at |pre| = SATURATION
     (the constant is an argument: TorchScript, used by `hev export`, cannot read module globals)."""
     return (torch.tanh(pre) / tanh_at_saturation).clamp(-1.0, 1.0)
-
-
-def bootstrap_discount(cfg, batch: dict) -> torch.Tensor:
-    """gamma^m (1 - done) of the TD target, m the steps a row spans (one-step rows: gamma (1 - done),
-    computed as before n-step returns existed, so one-step runs are unchanged to the bit)."""
-    not_done = 1.0 - torch.as_tensor(batch["done"])
-    if cfg.n_step == 1:
-        return cfg.gamma * not_done
-    return torch.pow(torch.tensor(cfg.gamma, dtype=torch.float32), torch.as_tensor(batch["steps"])) * not_done
 
 
 def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
@@ -241,11 +232,11 @@ class DDPG:
             self.replay.add(t.obs[m][moved], self.to_unit(request[moved]), t.reward[m][moved], t.next_obs[m][moved],
                             t.done[m][moved], None if target is None else target[moved])
 
-    def _add_rows(self, rows: dict, preload: bool = False) -> None:
+    def _add_rows(self, rows: dict) -> None:
         """Completed n-step rows into the replay, and a second row with the request where the
         projection moved it (as `also_requested` does for one-step rows)."""
-        put = self.replay.preload if preload else self.replay.add
-        put(rows["obs"], rows["action"], rows["reward"], rows["next_obs"], rows["done"], rows["expert"], rows["steps"])
+        self.replay.add(rows["obs"], rows["action"], rows["reward"], rows["next_obs"], rows["done"], rows["expert"],
+                        rows["steps"])
         moved = np.isfinite(rows["requested"])
         if moved.any():
             self.replay.add(rows["obs"][moved], rows["requested"][moved], rows["reward"][moved],

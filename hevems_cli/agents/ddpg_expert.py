@@ -72,9 +72,9 @@ class DDPGExpert(DDPG):
             if self.window is None:
                 self.replay.preload(ep["obs"], unit, ep["reward"], ep["next_obs"], ep["done"], expert)
             else:  # the expert's own n-step returns (its rows are the same states, one per step)
-                cols = {"obs": ep["obs"], "action": unit, "requested": np.full(len(unit), np.nan), "expert": expert}
-                self._add_rows(episode_rows(self.cfg.n_step, self.cfg.gamma, cols, ep["reward"], ep["next_obs"],
-                                            ep["done"]), preload=True)
+                r = episode_rows(self.cfg.n_step, self.cfg.gamma, {"obs": ep["obs"], "action": unit, "expert": expert},
+                                 ep["reward"], ep["next_obs"], ep["done"])
+                self.replay.preload(r["obs"], r["action"], r["reward"], r["next_obs"], r["done"], r["expert"], r["steps"])
 
     # ---------------------------------------------------------------- 4: behaviour cloning
     def bc_target(self, expert_w: np.ndarray) -> np.ndarray | None:

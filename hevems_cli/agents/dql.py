@@ -16,8 +16,8 @@ import torch
 import torch.nn as nn
 
 from hevems_cli.agents.base import Transition
-from hevems_cli.agents.ddpg import bootstrap_discount, mlp
-from hevems_cli.agents.nstep import NStepWindow
+from hevems_cli.agents.ddpg import mlp
+from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DQLConfig
 

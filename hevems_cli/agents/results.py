@@ -73,8 +73,8 @@ def policy_rollouts(cfg, td: TrainingData, policy: Policy) -> tuple[list[dict], 
     return rows, trajectories
 
 
-def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: bool) -> dict:
-    """The run's summary from the loop's state and the final rollouts."""
+def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: bool, deployed_episode: int) -> dict:
+    """The run's summary from the loop's state and the deployed network's rollouts."""
     tot = totals(rows)
     summary = {
         "agent": str(cfg.agent.name), "training_cycles": ",".join(td.data.names), "episodes": state.episode,
@@ -86,6 +86,8 @@ def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: boo
         "cost_total": float(sum(r["cost_g"] for r in rows)), "dp_cost_total": float(sum(r["dp_cost_g"] for r in rows)),
         "infeasible_steps": int(sum(r["infeasible_steps"] for r in rows)),
         "soc_correction": str(cfg.train.soc_correction), "soc_in_correction_range": bool(tot["soc_in_range"]),
+        "deployed_episode": deployed_episode, "best_sustaining_episode": state.best.get("episode"),
+        "best_sustaining_gap_pct": state.best.get("gap_to_dp_pct"),
     }
     if len(rows) == 1:
         summary["fuel_l_per_100km"] = rows[0]["fuel_l_per_100km"]

@@ -114,8 +114,5 @@ def train(cfg: TrainConfig, callbacks: Sequence[Callback] = (), data: TrainingDa
     policy = Policy.from_agent(s.agent, str(cfg.agent.name), list(cfg.agent.hidden), s.spec,
                                action_meta(cfg.env, s.td.pt))
     rows, trajectories = policy_rollouts(cfg, s.td, policy)
-    summary = summarise(cfg, s.td, s.state, rows, stopped_early)
-    summary["deployed_episode"] = deployed
-    summary["best_sustaining_episode"] = s.state.best.get("episode")
-    summary["best_sustaining_gap_pct"] = s.state.best.get("gap_to_dp_pct")
+    summary = summarise(cfg, s.td, s.state, rows, stopped_early, deployed)
     return TrainResult(s.agent, s.spec, s.td, pd.DataFrame(s.state.curve), trajectories, summary, stopped_early)

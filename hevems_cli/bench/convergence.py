@@ -38,6 +38,7 @@ import torch
 from hevems_cli.bench import cpu_name, short_cycle_csv
 from hevems_cli.errors import HevError
 from hevems_cli.io import write_json_atomic
+from hevems_cli.metrics import CHARGE_SUSTAINING_SOC
 
 AGENTS = ("ddpg_expert", "ddpg", "dql", "bc")
 SIGNALS = {
@@ -50,7 +51,7 @@ SIGNALS = {
 EPISODES = {"paper": 16, "default": 16}
 QUICK_EPISODES = {"paper": 3, "default": 8}
 THRESHOLDS_PCT = (5.0, 3.0)
-SOC_TOLERANCE = 0.02  # charge-sustaining: |SoC_N - SoC_0| at most this
+SOC_TOLERANCE = CHARGE_SUSTAINING_SOC  # charge-sustaining: |SoC_N - SoC_0| at most this
 DEFAULT_SEEDS = 5
 WORKERS = 2
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from hevems_cli.evaluation.baselines import BASELINES
 from hevems_cli.io import atomic_write
+from hevems_cli.metrics import CHARGE_SUSTAINING_SOC
 
 FIGURE_CAPTIONS = {
     "soc": "SoC trajectories of all methods (seed Fig. 7/9).",
@@ -41,7 +42,7 @@ COLUMNS = [
     ("Decision [µs/step]", "decision_us", "{:.1f}"),
 ]
 # |SoC_N - SoC_0| beyond this: not charge-sustaining; the corrected figures then rest on the correction
-CS_TOL = 0.02
+CS_TOL = CHARGE_SUSTAINING_SOC
 
 CONSOLE_OMITS = ("fuel_g", "episodes_to_3pct")  # the console table stays under ~130 characters
 SHORT = ["method", "L/100km", "MPG", "SoC_N", "cost_g", "eq.fuel_g", "eq.fuel_g(η)", "eq.MPG", "%DP", "%DP(η)",
