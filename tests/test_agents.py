@@ -292,11 +292,12 @@ def test_action_search_moves_a_stuck_actor_to_the_critics_better_peak():
 @pytest.mark.parametrize("agent", ["ddpg", "ddpg_expert"])
 def test_paper_experiment_executes_the_seeds_action_set_with_an_engine_off_band(agent):
     """experiment=paper: the executed engine powers are the seed's [0, P_max] (every power reachable,
-    no gap), and "engine off" has a share of the actor's range instead of the single point u = -1."""
+    no gap, the low powers on their sliver included), and "engine off" has a share of the actor's
+    range instead of the single point u = -1."""
     cfg = compose_typed("train", ["experiment=paper", f"agent={agent}"])
     a, pe_max_w = cfg.agent, 57000.0
-    amap = ActionMap(a.action_low_w, pe_max_w, a.p_on_min_w)
-    executed = np.maximum(amap.to_w(np.linspace(-1.0, 1.0, 200001)), 0.0)  # requests <= 0 run the engine off
+    amap = ActionMap(a.action_low_w, pe_max_w, a.p_on_min_w, a.low_power_share)
+    executed = np.maximum(amap.to_w(np.linspace(-1.0, 1.0, 2000001)), 0.0)  # requests <= 0 run the engine off
     assert executed.min() == 0.0 and executed.max() == pytest.approx(pe_max_w)
     assert np.diff(np.unique(executed)).max() < 10.0  # no gap: consecutive powers 10 W apart at most
     assert amap.u_on > -0.95  # off covers more than 2.5 % of the unit range
@@ -382,3 +383,53 @@ def test_policy_delay_updates_the_actor_every_other_update():
         agent.update(rng, 0.0)
         changed.append(any(not torch.equal(b, p) for b, p in zip(before, agent.actor.parameters(), strict=True)))
     assert changed == [False, True, False, True]
+
+
+def test_uniform_exploration_follows_its_schedule_and_is_off_by_default():
+    """eps = 1: the executed unit action does not depend on the actor's (the same draws for two
+    actors); eps = 0 (the default): exactly the Gaussian noise of before, draw for draw; in between
+    the share of actions replaced is eps (binomial, 20 000 draws: 6 sigma is 0.021 at eps 0.5)."""
+    off = make_agent(DDPGConfig(noise_std=0.1, noise_std_final=0.1, hidden=[8]), 3, 22000.0, 1)
+    on = make_agent(DDPGConfig(noise_std=0.1, noise_std_final=0.1, hidden=[8], uniform_eps_start=1.0,
+                               uniform_eps_end=0.0, uniform_eps_decay_fraction=0.5), 3, 22000.0, 1)
+    n = 20000
+    u_a, u_b = np.full(n, -0.5), np.full(n, 0.7)
+    start = np.zeros(n)
+    a = on.noisy(u_a, start, np.random.default_rng(1))
+    b = on.noisy(u_b, start, np.random.default_rng(1))
+    assert np.array_equal(a, b) and a.min() >= -1.0 and a.max() <= 1.0
+    z = np.random.default_rng(2).standard_normal(n)
+    assert np.array_equal(off.noisy(u_a, start, np.random.default_rng(2)), np.clip(u_a + 0.1 * z, -1.0, 1.0))
+    # progress 0.25 of a decay over 0.5: eps = 0.5; from progress 0.5 on: eps_end = 0, no replacement
+    gauss = np.clip(u_a + 0.1 * np.random.default_rng(3).standard_normal(n), -1.0, 1.0)
+    half = on.noisy(u_a, np.full(n, 0.25), np.random.default_rng(3))
+    assert np.mean(half != gauss) == pytest.approx(0.5, abs=0.021)
+    assert np.array_equal(on.noisy(u_a, np.full(n, 0.75), np.random.default_rng(3)), gauss)
+    with pytest.raises(HevError, match="uniform_eps_start"):
+        DDPGConfig(uniform_eps_start=1.5)
+
+
+def test_a_low_power_sliver_keeps_every_power_requestable_on_a_share_of_the_range():
+    """low_power_share s > 0: every power of [low, high] round-trips (the gap's powers included),
+    the map is continuous and non-decreasing, powers in (0, p_on] take s of the engine-on unit
+    range, the actor's torch map agrees with ActionMap, and s = 0 is the gap of before."""
+    low, high, p_on, s = -6000.0, 57000.0, 5000.0, 0.02
+    amap = ActionMap(low, high, p_on, s)
+    w = np.linspace(low, high, 6301)
+    assert np.allclose(amap.to_w(amap.to_unit(w)), w, atol=1e-6)
+    u = np.linspace(-1.0, 1.0, 400001)
+    p = amap.to_w(u)
+    assert np.all(np.diff(p) >= 0) and np.abs(np.diff(p)).max() < 20.0  # no jump: steps of 5e-6 in u
+    sliver = np.mean((p > 0) & (p <= p_on)) * 2.0  # measure in u
+    assert sliver == pytest.approx(s * (1.0 - amap.u_on), abs=1e-4)
+    gap = ActionMap(low, high, p_on)
+    inside = (w > 0) & (w < p_on)
+    assert np.all(gap.to_w(gap.to_unit(w[inside])) == 0.0)  # the gap's powers are asked for as engine off
+    assert gap.u_low == gap.u_on and np.allclose(gap.to_w(gap.to_unit(w[w > p_on])), w[w > p_on])
+    actor = make_agent(DDPGConfig(p_on_min_w=p_on, low_power_share=s, hidden=[8]), 3, high, 1).actor
+    obs = torch.as_tensor(np.random.default_rng(0).standard_normal((512, 3)) * 3.0, dtype=torch.float32)
+    with torch.no_grad():
+        assert actor.engine_power_w(obs).double().numpy() == pytest.approx(amap.to_w(actor(obs).double().numpy()),
+                                                                            abs=0.05)
+    with pytest.raises(HevError, match="low_power_share"):
+        DDPGConfig(p_on_min_w=0.0, low_power_share=0.02)

@@ -28,12 +28,20 @@ def make_policy(kind: str, seed: int = 0) -> Policy:
     torch.manual_seed(seed)
     env = EnvConfig(features=FEATURES)
     spec = obs_spec(env, 0.6)
-    meta = {"agent": "ddpg" if kind == "actor" else "dql", "kind": kind, "hidden": [32, 32], "obs_dim": spec.dim,
+    meta = {"agent": "dql" if kind == "q" else "ddpg", "kind": kind, "hidden": [32, 32], "obs_dim": spec.dim,
             "observation": spec.to_dict()}
-    if kind == "actor":
-        # an off band below 0 and a gap up to 5 kW (the train stage's ActionMap)
-        meta.update({"action_low_w": -6000.0, "action_high_w": 57000.0, "p_on_min_w": 5000.0})
-        net = Actor(spec.dim, [32, 32], -6000.0, 57000.0, 5000.0)
+    if kind in ("actor", "actor-sliver"):
+        # an off band below 0 and a gap up to 5 kW (the train stage's ActionMap), or the powers
+        # below 5 kW on a sliver (wide here, so that many outputs land on it)
+        share = 0.3 if kind == "actor-sliver" else 0.0
+        meta.update({"kind": "actor", "action_low_w": -6000.0, "action_high_w": 57000.0, "p_on_min_w": 5000.0,
+                     "low_power_share": share})
+        net = Actor(spec.dim, [32, 32], -6000.0, 57000.0, 5000.0, share)
+        if share:  # outputs around the sliver's middle and spread over it (all 116 test points land on it)
+            u_mid = float(net.u_on + net.u_low) / 2.0
+            with torch.no_grad():
+                net.net[-1].weight.mul_(3.0)
+                net.net[-1].bias.fill_(float(np.arctanh(u_mid * net.tanh_at_saturation)))
     else:
         levels = np.linspace(0.0, 57000.0, 12)
         meta["levels_w"] = [float(x) for x in levels]
@@ -48,7 +56,7 @@ def steps():
     return prepare_steps(pt, Cycle("nycc200", c.time_s[:200], c.speed_mps[:200]))
 
 
-@pytest.mark.parametrize("kind", ["actor", "q"])
+@pytest.mark.parametrize("kind", ["actor", "actor-sliver", "q"])
 def test_exported_formats_agree_with_the_eager_policy(kind, steps, tmp_path):
     policy = make_policy(kind)
     manifest = E.export_policy(policy, tmp_path, source="test")
@@ -65,7 +73,7 @@ def test_exported_formats_agree_with_the_eager_policy(kind, steps, tmp_path):
     eager = np.array([policy.engine_power_w(steps, k, s) for k in ks for s in socs])
     for mod in (ts, prog):
         y = E.eager_w(mod, x)
-        if kind == "actor":
+        if kind != "q":
             assert np.max(np.abs(y - eager)) <= E.AGREE_ATOL_W
         else:  # greedy levels: identical except at float-level ties
             assert np.mean(np.abs(y - eager) <= E.AGREE_ATOL_W) >= 0.99

@@ -9,7 +9,7 @@ agent:
   memory_size: 2000
   batch_size: 64
   lr_critic: 0.001
-  p_on_min_w: 0.0  # no gap: every power in [0, 57] kW can be asked for. DDPG's lr_actor and off band: conf/experiment_agent/paper_ddpg*.yaml
+  p_on_min_w: 0.0  # no gap: every power in [0, 57] kW can be asked for. DDPG's lr_actor, off band and low-power sliver: conf/experiment_agent/paper_ddpg*.yaml
 env:
   features: [speed, accel, soc]
   shaping: none
@@ -22,3 +22,7 @@ train:
   soc_initial_spread: 0.0
   eval_every: 10
   checkpoint_every: 100
+  # not a seed setting: deploy the best charge-sustaining greedy evaluation on the training cycle,
+  # not the network of episode 1000 (the level swings by several points between evaluations;
+  # docs/train.md, "The seed's 1000 episodes": cycle2 95.0 % of DP against the last network's 91.6 %)
+  deploy: best

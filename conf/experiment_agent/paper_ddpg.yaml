@@ -5,6 +5,12 @@
 # settings": 27.5 % -> 14.4 % from DP, ddpg, cycle1, 16 episodes, median of 3 seeds).
 lr_actor: 0.001
 action_low_w: -6000.0
+# the powers below 5 kW on a sliver of the actor's range: every power of [0, 57] kW can still be
+# asked for, but the actor's smooth output rarely lands where the BSFC is poor and DP never runs
+# (docs/train.md, "The seed's settings", "The low-power sliver": 18.4 -> 9.1 % from DP, ddpg,
+# UDDS, 30 episodes, median of 3 seeds)
+p_on_min_w: 5000.0
+low_power_share: 0.002
 # the actor's action search (docs/train.md, "The seed's settings"): not a seed setting, our remedy
 # for the actor stuck between engine off and the efficient powers under the seed's action range
 action_search: 16

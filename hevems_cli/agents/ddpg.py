@@ -46,56 +46,73 @@ def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
 
 
 class ActionMap:
-    """Unit action u in [-1, 1] <-> requested engine power (W), piecewise linear with a gap:
+    """Unit action u in [-1, 1] <-> requested engine power (W), piecewise linear:
 
-    u in [-1, u_on]  ->  [action_low_w, 0]        engine off (requests <= 0; a band when low < 0)
-    u in (u_on, 1]   ->  [p_on_min_w, action_high_w]  engine on
+    u in [-1, u_on]     ->  [action_low_w, 0]            engine off (requests <= 0; a band when low < 0)
+    u in (u_on, u_low]  ->  (0, p_on_min_w]              low powers: a sliver, low_share of the on range
+    u in (u_low, 1]     ->  (p_on_min_w, action_high_w]  engine on
 
-    u_on splits the unit range in proportion to the two power spans. Powers in (0, p_on_min_w)
-    cannot be requested (they map to u_on): at such loads the engine's BSFC is poor and DP never
-    uses them, and without the gap the critic's valley between "off" and the efficient powers
-    traps a deterministic actor.
+    u_on splits the unit range in proportion to the off span and action_high_w - p_on_min_w. With
+    low_share = 0 (the default) u_low = u_on: powers in (0, p_on_min_w) cannot be requested (a
+    gap): at such loads the engine's BSFC is poor and DP never uses them, and without the gap the
+    critic's valley between "off" and the efficient powers traps a deterministic actor. With
+    low_share > 0 they can, on a narrow stretch of u: the action set stays [0, action_high_w]
+    while the actor's smooth output rarely lands there.
     """
 
-    def __init__(self, low_w: float, high_w: float, p_on_min_w: float = 0.0):
+    def __init__(self, low_w: float, high_w: float, p_on_min_w: float = 0.0, low_share: float = 0.0):
         if not low_w <= 0.0 <= p_on_min_w < high_w:
             raise ValueError(f"agent.action_low_w <= 0 <= agent.p_on_min_w < action_high_w needed, got "
                              f"{low_w}, {p_on_min_w}, {high_w}")
+        if not 0.0 <= low_share < 1.0 or (low_share > 0.0 and p_on_min_w <= 0.0):
+            raise ValueError(f"agent.low_power_share must lie in [0, 1) and needs agent.p_on_min_w > 0, got "
+                             f"{low_share} with p_on_min_w {p_on_min_w}")
         self.low_w, self.high_w, self.p_on_w = float(low_w), float(high_w), float(p_on_min_w)
+        self.low_share = float(low_share)
         off_span, on_span = -self.low_w, self.high_w - self.p_on_w
         self.u_on = -1.0 + 2.0 * off_span / (off_span + on_span)
+        self.u_low = self.u_on + self.low_share * (1.0 - self.u_on)
         # the request that stands for "engine off": the middle of the off band (0 without one)
         self.off_request_w = self.low_w / 2.0
 
     def to_w(self, u):
         u = np.clip(np.asarray(u, float), -1.0, 1.0)
         off = self.low_w + (u + 1.0) / max(self.u_on + 1.0, 1e-12) * (0.0 - self.low_w)
-        on = self.p_on_w + (u - self.u_on) / (1.0 - self.u_on) * (self.high_w - self.p_on_w)
+        on = self.p_on_w + (u - self.u_low) / (1.0 - self.u_low) * (self.high_w - self.p_on_w)
+        if self.low_share > 0.0:
+            low = (u - self.u_on) / (self.u_low - self.u_on) * self.p_on_w
+            on = np.where(u <= self.u_low, low, on)
         return np.where(u <= self.u_on, off, on)
 
     def to_unit(self, w):
         w = np.asarray(w, float)
         off = -1.0 + (np.clip(w, self.low_w, 0.0) - self.low_w) / (-self.low_w) * (self.u_on + 1.0) \
             if self.low_w < 0 else np.full(w.shape, -1.0)
-        on = self.u_on + (np.clip(w, self.p_on_w, self.high_w) - self.p_on_w) / (self.high_w - self.p_on_w) \
-            * (1.0 - self.u_on)
+        on = self.u_low + (np.clip(w, self.p_on_w, self.high_w) - self.p_on_w) / (self.high_w - self.p_on_w) \
+            * (1.0 - self.u_low)
+        if self.low_share > 0.0:
+            low = self.u_on + np.clip(w, 0.0, self.p_on_w) / self.p_on_w * (self.u_low - self.u_on)
+            on = np.where(w <= self.p_on_w, low, on)
         return np.where(w <= 0.0, off, on)
 
     def meta(self) -> dict:
-        return {"action_low_w": self.low_w, "action_high_w": self.high_w, "p_on_min_w": self.p_on_w}
+        return {"action_low_w": self.low_w, "action_high_w": self.high_w, "p_on_min_w": self.p_on_w,
+                "low_power_share": self.low_share}
 
 
 class Actor(nn.Module):
     def __init__(self, obs_dim: int, hidden: list[int], action_low_w: float, action_high_w: float,
-                 p_on_min_w: float = 0.0):
+                 p_on_min_w: float = 0.0, low_power_share: float = 0.0):
         super().__init__()
         self.net = mlp(obs_dim, hidden, 1)
         self.tanh_at_saturation = TANH_AT_SATURATION
-        amap = ActionMap(action_low_w, action_high_w, p_on_min_w)
+        amap = ActionMap(action_low_w, action_high_w, p_on_min_w, low_power_share)
         self.register_buffer("action_low_w", torch.tensor(amap.low_w))
         self.register_buffer("action_high_w", torch.tensor(amap.high_w))
         self.register_buffer("p_on_min_w", torch.tensor(amap.p_on_w))
         self.register_buffer("u_on", torch.tensor(amap.u_on))
+        # not in the state dict: it comes from the policy's meta, so actors saved before it load
+        self.register_buffer("u_low", torch.tensor(amap.u_low), persistent=False)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Unit action u in [-1, 1], shape [B]."""
@@ -105,7 +122,9 @@ class Actor(nn.Module):
         """The requested engine power (ActionMap in torch, for export)."""
         u = self(obs)
         off = self.action_low_w + (u + 1.0) / (self.u_on + 1.0).clamp(min=1e-12) * (-self.action_low_w)
-        on = self.p_on_min_w + (u - self.u_on) / (1.0 - self.u_on) * (self.action_high_w - self.p_on_min_w)
+        on = self.p_on_min_w + (u - self.u_low) / (1.0 - self.u_low) * (self.action_high_w - self.p_on_min_w)
+        low = (u - self.u_on) / (self.u_low - self.u_on).clamp(min=1e-12) * self.p_on_min_w
+        on = torch.where(u <= self.u_low, low, on)
         return torch.where(u <= self.u_on, off, on)
 
 
@@ -127,16 +146,17 @@ class DDPG:
         # always executed as asked; the "_w" requests below then hold a (the identity map, no off band)
         self.equivalence = bool(equivalence)
         if self.equivalence:
-            self.low_w, self.high_w, p_on_w = -1.0, 1.0, 0.0
+            self.low_w, self.high_w, p_on_w, low_share = -1.0, 1.0, 0.0, 0.0
         else:
             self.low_w = float(cfg.action_low_w)
             self.high_w = float(cfg.action_high_w if cfg.action_high_w is not None else pe_max_w)
             p_on_w = float(cfg.p_on_min_w)
+            low_share = float(cfg.low_power_share)
             if self.high_w > pe_max_w + 1e-6:
                 raise ValueError(f"agent.action_high_w: {self.high_w} exceeds the engine's P_max ({pe_max_w:.0f} W)")
-        self.amap = ActionMap(self.low_w, self.high_w, p_on_w)
+        self.amap = ActionMap(self.low_w, self.high_w, p_on_w, low_share)
         self.off_request_w = self.amap.off_request_w
-        self.actor = Actor(obs_dim, list(cfg.hidden), self.low_w, self.high_w, p_on_w)
+        self.actor = Actor(obs_dim, list(cfg.hidden), self.low_w, self.high_w, p_on_w, low_share)
         self.critic = Critic(obs_dim, list(cfg.hidden))
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
@@ -205,7 +225,14 @@ class DDPG:
             noise = x.copy()
         else:
             noise = std * z
-        return np.clip(u + noise, -1.0, 1.0)
+        u = np.clip(u + noise, -1.0, 1.0)
+        if c.uniform_eps_start > 0.0 or c.uniform_eps_end > 0.0:
+            # the critic then sees every action in every region of the state, not only the actor's
+            frac = np.clip(progress / c.uniform_eps_decay_fraction, 0.0, 1.0)
+            eps = c.uniform_eps_start + (c.uniform_eps_end - c.uniform_eps_start) * frac
+            coin, uniform = rng.random(b), rng.uniform(-1.0, 1.0, b)
+            u = np.where(coin < eps, uniform, u)
+        return u
 
     def reset_noise(self) -> None:
         self.ou_state[:] = 0.0

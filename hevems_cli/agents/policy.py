@@ -66,7 +66,8 @@ class Policy:
         if self.kind == "actor":
             from hevems_cli.agents.ddpg import ActionMap
 
-            self._amap = ActionMap(meta["action_low_w"], meta["action_high_w"], meta.get("p_on_min_w", 0.0))
+            self._amap = ActionMap(meta["action_low_w"], meta["action_high_w"], meta.get("p_on_min_w", 0.0),
+                                   meta.get("low_power_share", 0.0))
 
     @classmethod
     def from_agent(cls, agent, agent_name: str, hidden: list[int], spec: ObsSpec, action: dict | None = None) -> Policy:
@@ -126,7 +127,7 @@ def _build_net(meta: dict) -> torch.nn.Module:
     if meta["kind"] == "q":
         return QNetwork(meta["obs_dim"], meta["hidden"], np.asarray(meta["levels_w"], float))
     return Actor(meta["obs_dim"], meta["hidden"], meta["action_low_w"], meta["action_high_w"],
-                 meta.get("p_on_min_w", 0.0))
+                 meta.get("p_on_min_w", 0.0), meta.get("low_power_share", 0.0))
 
 
 def _policy_dir(ref: str, tracking_uri: str | None) -> Path:

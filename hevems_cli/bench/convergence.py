@@ -147,8 +147,10 @@ def _cycle_overrides(quick: bool, where: Path) -> list[str]:
 
 
 def job_overrides(agent: str, signal: str, seed: int, episodes: int, cycle: list[str]) -> list[str]:
+    # train.deploy=last: the final gap is the last network's, what learning reached (experiment=paper
+    # deploys its best evaluation, which the history shows anyway)
     return [*SIGNALS[signal], f"agent={agent}", f"seed={seed}", f"train.episodes={episodes}", *cycle,
-            "tracking.enabled=false", "train.plots=false", "train.threads=1", "dp.progress=false"]
+            "tracking.enabled=false", "train.plots=false", "train.threads=1", "dp.progress=false", "train.deploy=last"]
 
 
 def one_run(args) -> dict:

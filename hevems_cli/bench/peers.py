@@ -79,7 +79,9 @@ class Problem:
 def _paper_cfg(agent: str, episodes: int, seed: int = 0, extra: tuple[str, ...] = ()):
     return compose_typed("train", ["experiment=paper", f"agent={agent}", f"cycle={CYCLE}", f"seed={seed}",
                                    f"train.episodes={episodes}", "train.eval_every=1", "train.plots=false",
-                                   "tracking.enabled=false", *extra])
+                                   # the last network, as SB3's learn() leaves it (experiment=paper
+                                   # deploys its best evaluation)
+                                   "train.deploy=last", "tracking.enabled=false", *extra])
 
 
 class DiscreteHevEnv(gym.ActionWrapper):

@@ -147,12 +147,21 @@ class DDPGConfig(AgentConfig):
     # the actor's range instead of one point at the edge of its tanh
     action_low_w: float = -6000.0
     action_high_w: float | None = None  # None: the engine's P_max
+    # the share of the actor's engine-on range given to requests in (0, p_on_min_w] (agents.ddpg,
+    # `ActionMap`); 0: they cannot be requested (a gap)
+    low_power_share: float = 0.0
     # exploration noise: std as a fraction of the half action range, linearly from noise_std to
     # noise_std_final over training
     noise: NoiseKind = NoiseKind.gaussian
     noise_std: float = 0.2
     noise_std_final: float = 0.05
     ou_theta: float = 0.15
+    # epsilon-uniform exploration (DQL's schedule): with probability eps the executed unit action is
+    # drawn uniformly on [-1, 1] instead of around the actor's; eps falls linearly from
+    # uniform_eps_start to uniform_eps_end over uniform_eps_decay_fraction of training (0: off)
+    uniform_eps_start: float = 0.0
+    uniform_eps_end: float = 0.0
+    uniform_eps_decay_fraction: float = 0.3
     # actor improvement by search (agents.ddpg, `_action_search_loss`): the actor is also pulled to
     # the best of this many unit actions on [-1, 1] where the critic rates it higher (0: off, the
     # default: with the default signal it measured no gain; experiment=paper turns it on, 16)
@@ -174,8 +183,14 @@ class DDPGConfig(AgentConfig):
         _require(self.action_search >= 0, f"agent.action_search must be >= 0, got {self.action_search}")
         _require(self.action_search_weight >= 0, f"agent.action_search_weight must be >= 0, got {self.action_search_weight}")
         _require(self.lr_actor > 0, f"agent.lr_actor must be > 0, got {self.lr_actor}")
+        _require(0.0 <= self.low_power_share < 1.0 and (self.low_power_share == 0.0 or self.p_on_min_w > 0.0),
+                 f"agent.low_power_share must lie in [0, 1) and needs agent.p_on_min_w > 0, got "
+                 f"{self.low_power_share} with p_on_min_w {self.p_on_min_w}")
         _require(self.noise_std >= 0 and self.noise_std_final >= 0, "agent.noise_std and noise_std_final must be >= 0")
-        _check_fraction("agent", ou_theta=self.ou_theta)
+        _check_fraction("agent", ou_theta=self.ou_theta, uniform_eps_start=self.uniform_eps_start,
+                        uniform_eps_end=self.uniform_eps_end)
+        _require(self.uniform_eps_decay_fraction > 0,
+                 f"agent.uniform_eps_decay_fraction must be > 0, got {self.uniform_eps_decay_fraction}")
 
 
 @dataclass
