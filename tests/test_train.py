@@ -349,25 +349,68 @@ def test_summary_cost_total_is_the_policys_eq10_cost_and_dp_cost_total_is_hev_dp
 
 
 def test_deploy_best_deploys_the_best_charge_sustaining_evaluation(workdir, small):
-    """The same seed trained twice, deploying the last network and the best evaluated one: the
-    same learning curve (the choice does not touch learning); `best` deploys the evaluation with
-    the smallest gap among those ending within +-0.02 of SoC_0 (the last when there is none), and
-    its rollout gives that evaluation's figures; `last` gives the final evaluation's."""
+    """The same seed trained three times, deploying the last network, the best evaluated one by
+    gap and by Eq. 10 cost: the same learning curve (the choice does not touch learning); `best`
+    deploys the evaluation with the smallest gap among those ending within +-0.02 of SoC_0 (the
+    last when there is none), `best_cost` the one with the smallest Eq. 10 cost, and each rollout
+    gives that evaluation's figures; `last` gives the final evaluation's."""
     ov = small + ["agent=ddpg", "train.episodes=12", "train.num_envs=1", "train.eval_every=1"]
     best = train(_compose(ov + ["train.deploy=best"]), workdir / "best")
     last = train(_compose(ov + ["train.deploy=last"]), workdir / "last")
+    cheapest = train(_compose(ov + ["train.deploy=best_cost"]), workdir / "cost")
     curve = pd.read_csv(workdir / "best" / "learning_curve.csv")
-    pd.testing.assert_frame_equal(curve.drop(columns="wall_s"),
-                                  pd.read_csv(workdir / "last" / "learning_curve.csv").drop(columns="wall_s"))
+    for other in ("last", "cost"):
+        pd.testing.assert_frame_equal(curve.drop(columns="wall_s"),
+                                      pd.read_csv(workdir / other / "learning_curve.csv").drop(columns="wall_s"))
     soc0 = _compose(ov).problem.soc_initial
     sustaining = curve[(curve["eval_soc_final"] - soc0).abs() <= 0.02]
     assert last["deployed_episode"] == 12
     assert last["gap_to_dp_pct"] == pytest.approx(curve["eval_gap_to_dp_pct"].iloc[-1], rel=1e-9)
     if sustaining.empty:
-        assert best["deployed_episode"] == 12 and best["best_sustaining_episode"] is None
+        assert best["deployed_episode"] == cheapest["deployed_episode"] == 12
+        assert best["best_sustaining_episode"] is None and cheapest["best_sustaining_cost_episode"] is None
         return
     pick = sustaining.loc[sustaining["eval_gap_to_dp_pct"].idxmin()]
     assert best["deployed_episode"] == best["best_sustaining_episode"] == int(pick["episode"])
     assert best["gap_to_dp_pct"] == pytest.approx(pick["eval_gap_to_dp_pct"], rel=1e-9)
     assert best["soc_final"] == pytest.approx(pick["eval_soc_final"], abs=1e-9)
     assert _same(_weights(workdir / "best"), _weights(workdir / "last")) == (best["deployed_episode"] == 12)
+    # best_cost: the evaluation with the largest unshaped reward, i.e. the smallest Eq. 10 cost, whose
+    # rollout's cost_total (summed from the written trajectory's model figures) is that evaluation's
+    cheap = sustaining.loc[sustaining["eval_total_reward"].idxmax()]
+    assert cheapest["deployed_episode"] == cheapest["best_sustaining_cost_episode"] == int(cheap["episode"])
+    assert cheapest["cost_total"] == pytest.approx(-cheap["eval_total_reward"], rel=1e-9)
+    assert cheapest["best_sustaining_cost_total"] == pytest.approx(-cheap["eval_total_reward"], rel=1e-9)
+    assert cheapest["gap_to_dp_pct"] == pytest.approx(cheap["eval_gap_to_dp_pct"], rel=1e-9)
+
+
+def test_greedy_evaluation_keeps_the_smallest_gap_and_the_smallest_cost_among_sustaining_ones(monkeypatch):
+    """A scripted sequence of evaluations (gap %, Eq. 10 cost g, final SoC): the best by gap and the
+    best by cost are different episodes, and an evaluation outside +-0.02 of SoC_0 with the
+    smallest gap and cost of all is never kept (hand-picked answer: gap episode 3, cost episode 2)."""
+    from types import SimpleNamespace
+
+    from hevems_cli.agents import callbacks
+    from hevems_cli.agents.loop import LoopState
+
+    script = {1: (9.0, 900.0, 0.60), 2: (6.0, 410.0, 0.61), 3: (4.0, 700.0, 0.585), 4: (1.0, 300.0, 0.55),
+              5: (5.0, 450.0, 0.60)}
+    monkeypatch.setattr(callbacks, "greedy_eval", lambda agent, td, spec, cfg: [{"soc_final": script[state.episode][2]}])
+    monkeypatch.setattr(callbacks, "totals", lambda rows: {"gap_to_dp_pct": script[state.episode][0],
+                                                           "total_reward": -script[state.episode][1], "soc_in_range": True})
+    net = torch.nn.Linear(1, 1)
+    state = LoopState()
+    s = SimpleNamespace(cfg=SimpleNamespace(train=SimpleNamespace(eval_every=1, episodes=5),
+                                            problem=SimpleNamespace(soc_initial=0.6)),
+                        state=state, agent=SimpleNamespace(export=lambda: (net, {})), td=None, spec=None)
+    seen = {}
+    for ep in range(1, 6):
+        state.episode = ep
+        state.curve.append({"episode": ep})
+        with torch.no_grad():
+            net.weight.fill_(float(ep))  # the weights say which episode they are from
+        callbacks.GreedyEvaluation().on_round_end(s, ep - 1)
+        seen[ep] = (state.best.get("episode"), state.best_cost.get("episode"))
+    assert seen[5] == (3, 2)
+    assert state.best["weights"]["weight"].item() == 3.0 and state.best_cost["weights"]["weight"].item() == 2.0
+    assert state.best_cost["cost_total"] == 410.0 and state.best["gap_to_dp_pct"] == 4.0

@@ -22,7 +22,8 @@ train:
   soc_initial_spread: 0.0
   eval_every: 10
   checkpoint_every: 100
-  # not a seed setting: deploy the best charge-sustaining greedy evaluation on the training cycle,
-  # not the network of episode 1000 (the level swings by several points between evaluations;
-  # docs/train.md, "The seed's 1000 episodes": cycle2 95.0 % of DP against the last network's 91.6 %)
-  deploy: best
+  # not a seed setting: deploy the charge-sustaining greedy evaluation with the smallest Eq. 10 cost
+  # (the seed's objective) on the training cycle, not the network of episode 1000 (the level swings
+  # by several points between evaluations; by the gap instead, seed 1 picked a policy running below
+  # SoC_ref at 3.3x DP's cost; docs/train.md, "The seed's settings", 1000 episodes)
+  deploy: best_cost

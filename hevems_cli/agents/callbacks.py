@@ -25,7 +25,7 @@ class GreedyEvaluation(Callback):
     cycles; its totals go to the curve's last row as `eval_*`, the first episodes within
     5 / 3 % of DP (final SoC inside the correction's range) to `state.reached`, and the
     evaluation with the smallest gap among those within +-0.02 of SoC_0 on every cycle, with the
-    deployed network's weights, to `state.best`."""
+    deployed network's weights, to `state.best` (the smallest Eq. 10 cost: `state.best_cost`)."""
 
     def on_round_end(self, s: Session, before: int) -> None:
         t, st = s.cfg.train, s.state
@@ -39,9 +39,17 @@ class GreedyEvaluation(Callback):
             if key not in st.reached and ev["gap_to_dp_pct"] <= pct and ev["soc_in_range"]:
                 st.reached[key] = {"episode": st.episode, "wall_s": st.wall_s}
         sustains = all(abs(r["soc_final"] - s.cfg.problem.soc_initial) <= CHARGE_SUSTAINING_SOC for r in rows)
-        if sustains and ev["gap_to_dp_pct"] < st.best.get("gap_to_dp_pct", math.inf):  # NaN (dead end) never
+        if not sustains:
+            return
+        cost = -ev["total_reward"]  # the unshaped reward: minus the seed's Eq. 10 cost
+        better_gap = ev["gap_to_dp_pct"] < st.best.get("gap_to_dp_pct", math.inf)  # NaN (dead end) never
+        better_cost = cost < st.best_cost.get("cost_total", math.inf)
+        if better_gap or better_cost:
             weights = {k: v.detach().clone() for k, v in s.agent.export()[0].state_dict().items()}
-            st.best = {"episode": st.episode, "gap_to_dp_pct": ev["gap_to_dp_pct"], "weights": weights}
+            if better_gap:
+                st.best = {"episode": st.episode, "gap_to_dp_pct": ev["gap_to_dp_pct"], "weights": weights}
+            if better_cost:
+                st.best_cost = {"episode": st.episode, "cost_total": cost, "weights": weights}
 
 
 class ProgressBar(Callback):

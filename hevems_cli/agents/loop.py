@@ -35,6 +35,8 @@ class LoopState:
     # the charge-sustaining greedy evaluation with the smallest gap so far: episode, gap, the
     # deployed network's weights (agents.callbacks.GreedyEvaluation; train.deploy=best deploys it)
     best: dict = field(default_factory=dict)
+    # the same with the smallest Eq. 10 cost (train.deploy=best_cost deploys it)
+    best_cost: dict = field(default_factory=dict)
 
 
 @dataclass

@@ -88,6 +88,8 @@ def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: boo
         "soc_correction": str(cfg.train.soc_correction), "soc_in_correction_range": bool(tot["soc_in_range"]),
         "deployed_episode": deployed_episode, "best_sustaining_episode": state.best.get("episode"),
         "best_sustaining_gap_pct": state.best.get("gap_to_dp_pct"),
+        "best_sustaining_cost_episode": state.best_cost.get("episode"),
+        "best_sustaining_cost_total": state.best_cost.get("cost_total"),
     }
     if len(rows) == 1:
         summary["fuel_l_per_100km"] = rows[0]["fuel_l_per_100km"]

@@ -106,11 +106,12 @@ def train(cfg: TrainConfig, callbacks: Sequence[Callback] = (), data: TrainingDa
         print(f"hev train: resuming {checkpoint['path']} at episode {s.state.episode}")
     stopped_early = train_loop(s, [GreedyEvaluation(), ProgressBar(), *callbacks])
     deployed = s.state.episode
-    if cfg.train.deploy == Deploy.best and s.state.best:
+    chosen = {Deploy.best: s.state.best, Deploy.best_cost: s.state.best_cost}.get(cfg.train.deploy)
+    if chosen:
         # after the loop's last checkpoint (which keeps the last weights, to resume from): the
         # deployed network, and so the policy written and its rollouts, become the best evaluation's
-        s.agent.export()[0].load_state_dict(s.state.best["weights"])
-        deployed = s.state.best["episode"]
+        s.agent.export()[0].load_state_dict(chosen["weights"])
+        deployed = chosen["episode"]
     policy = Policy.from_agent(s.agent, str(cfg.agent.name), list(cfg.agent.hidden), s.spec,
                                action_meta(cfg.env, s.td.pt))
     rows, trajectories = policy_rollouts(cfg, s.td, policy)

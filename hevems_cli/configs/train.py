@@ -75,7 +75,8 @@ class SocCorrection(StrEnum):
 
 class Deploy(StrEnum):
     last = "last"
-    best = "best"
+    best = "best"  # the smallest gap to DP (SoC-corrected fuel)
+    best_cost = "best_cost"  # the smallest Eq. 10 cost, the seed's objective
 
 
 class ExpertSource(StrEnum):
@@ -334,8 +335,9 @@ class TrainLoopConfig:
     soc_correction_points: int = 9
     plots: bool = field(default=True, metadata=FREE)
     # the deployed policy: the network at the end of training (last), or the one of the greedy
-    # evaluation with the smallest gap to DP among those ending within +-0.02 of SoC_0 on every
-    # training cycle (best; the last when none did; docs/train.md, "Outputs")
+    # evaluation with the smallest gap to DP (best) or the smallest Eq. 10 cost (best_cost) among
+    # those ending within +-0.02 of SoC_0 on every training cycle (the last when none did;
+    # docs/train.md, "Outputs")
     deploy: Deploy = field(default=Deploy.last, metadata=FREE)
 
     def __post_init__(self) -> None:
