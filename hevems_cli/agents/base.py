@@ -14,6 +14,14 @@ import torch
 from hevems_cli.errors import HevError
 
 
+def linear_epsilon(progress, start: float, end: float, decay_fraction: float):
+    """An exploration probability falling linearly from `start` to `end` over the first
+    `decay_fraction` of training (progress in [0, 1]), then `end` (DQL's epsilon-greedy, DDPG's
+    epsilon-uniform)."""
+    frac = np.clip(progress / max(decay_fraction, 1e-9), 0.0, 1.0)
+    return start + (end - start) * frac
+
+
 class TrainingDivergedError(HevError):
     """A loss became NaN or infinite: training stops (the run is marked FAILED)."""
 

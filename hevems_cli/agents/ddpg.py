@@ -18,7 +18,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from hevems_cli.agents.base import Transition
+from hevems_cli.agents.base import Transition, linear_epsilon
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DDPGConfig, NoiseKind
@@ -228,8 +228,7 @@ class DDPG:
         u = np.clip(u + noise, -1.0, 1.0)
         if c.uniform_eps_start > 0.0 or c.uniform_eps_end > 0.0:
             # the critic then sees every action in every region of the state, not only the actor's
-            frac = np.clip(progress / c.uniform_eps_decay_fraction, 0.0, 1.0)
-            eps = c.uniform_eps_start + (c.uniform_eps_end - c.uniform_eps_start) * frac
+            eps = linear_epsilon(progress, c.uniform_eps_start, c.uniform_eps_end, c.uniform_eps_decay_fraction)
             coin, uniform = rng.random(b), rng.uniform(-1.0, 1.0, b)
             u = np.where(coin < eps, uniform, u)
         return u

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from hevems_cli.agents.base import Transition
+from hevems_cli.agents.base import Transition, linear_epsilon
 from hevems_cli.agents.ddpg import mlp
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount
 from hevems_cli.agents.replay import ReplayBuffer
@@ -63,8 +63,7 @@ class DQL:
 
     def epsilon(self, progress: np.ndarray) -> np.ndarray:
         c = self.cfg
-        frac = np.clip(progress / max(c.eps_decay_fraction, 1e-9), 0.0, 1.0)
-        return c.eps_start + (c.eps_end - c.eps_start) * frac
+        return linear_epsilon(progress, c.eps_start, c.eps_end, c.eps_decay_fraction)
 
     def act(self, obs, progress, rng, expert_w=None, explore=True) -> tuple[np.ndarray, np.ndarray]:
         with torch.no_grad():
