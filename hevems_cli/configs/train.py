@@ -290,9 +290,11 @@ class EnvConfig:
     # the action (docs/train.md, "The action"): power (the seed's: the requested engine power) or
     # equivalence (a in [-1, 1] sets lambda = lambda_0 (1 + equivalence_span a), lambda_0 the
     # vehicle's engine_g_per_soc; the model's ECMS argmin over a grid of equivalence_grid_w picks
-    # the engine power)
+    # the engine power). The span is +-30 %: every price the default signal asks for between SoC
+    # 0.55 and 0.66, and the actor's errors and noise cost a third of what they cost with +-100 %
+    # (docs/train.md, "The span of the price")
     action: ActionKind = ActionKind.equivalence
-    equivalence_span: float = 1.0
+    equivalence_span: float = 0.3
     equivalence_grid_w: float = 250.0
 
     def __post_init__(self) -> None:
