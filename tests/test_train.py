@@ -23,7 +23,7 @@ from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
 from hevems_cli.configs import compose_typed
-from hevems_cli.configs.train import resume_free_keys
+from hevems_cli.configs.train import ADDED_SINCE_CHECKPOINT_FORMAT_2, AGENT_SCHEMAS, resume_free_keys
 from hevems_cli.cycles import Cycle
 from hevems_cli.env.core import VecEnv
 from hevems_cli.errors import HevError, StageInterrupted
@@ -183,6 +183,64 @@ def test_what_resume_may_change_is_what_the_schema_marks_free(agent):
         node[leaf] = _changed(value)
         is_free = any(key == f or key.startswith(f + ".") for f in free)
         assert learning_differences(old, new, free) == ([] if is_free else [key]), key
+
+
+def _without(cfg_d: dict, keys: list[str]) -> dict:
+    out = json.loads(json.dumps(cfg_d))
+    for key in keys:
+        *parents, leaf = key.split(".")
+        node = out
+        for p in parents:
+            node = node[p]
+        del node[leaf]
+    return out
+
+
+def test_every_key_added_since_format_2_is_a_schema_key_whose_default_does_what_hev_did_before():
+    """The table holds keys of the schema, and each default is the value the table says reproduces
+    the run before the key existed (so a default run resumes an old checkpoint)."""
+    defaults = {}
+    for schema in AGENT_SCHEMAS.values():
+        defaults.update({f"agent.{k}": v for k, v in flat(config_dict(schema())).items()})
+    for key, value in ADDED_SINCE_CHECKPOINT_FORMAT_2.items():
+        assert key in defaults, key
+        assert defaults[key] == value, key
+
+
+@pytest.mark.parametrize("agent", ["ddpg", "ddpg_expert", "dql"])
+def test_a_checkpoint_written_before_a_key_existed_counts_it_at_the_old_behaviour(agent):
+    cfg = _compose([f"agent={agent}"])
+    free, new = resume_free_keys(cfg), config_dict(cfg)
+    added = [k for k in ADDED_SINCE_CHECKPOINT_FORMAT_2 if k in flat(new)]
+    assert "agent.n_step" in added
+    old = _without(new, added)
+    assert learning_differences(old, new, free) == []
+    for key in added:  # a run that sets a new key away from the old behaviour is refused, by name
+        changed = json.loads(json.dumps(new))
+        *parents, leaf = key.split(".")
+        node = changed
+        for p in parents:
+            node = node[p]
+        node[leaf] = _changed(node[leaf])
+        assert learning_differences(old, changed, free) == [key], key
+
+
+def test_a_checkpoint_of_an_older_hev_resumes_to_the_same_result(workdir, small):
+    """A checkpoint whose config predates the added keys (removed from it here, as an older hev
+    wrote it) resumes, and ends where an uninterrupted run ends."""
+    ov = small + ["agent=ddpg_expert", "train.episodes=4", "train.num_envs=2", "train.checkpoint_every=100"]
+    train(_compose(ov), workdir / "whole")
+    assert train(_compose(ov + ["train.max_wall_s=0.001"]), workdir / "part")["episodes"] == 2
+    path = workdir / "part/checkpoints/last.pt"
+    ckpt = torch.load(path, weights_only=False)
+    ckpt["config"] = _without(ckpt["config"], [k for k in ADDED_SINCE_CHECKPOINT_FORMAT_2
+                                               if k in flat(ckpt["config"])])
+    torch.save(ckpt, path)
+    rest = train(_compose(ov + [f"resume={workdir / 'part'}"]), workdir / "rest")
+    assert rest["episodes"] == 4
+    assert _same(_weights(workdir / "whole"), _weights(workdir / "rest"))
+    with pytest.raises(HevError, match=r"agent.n_step: 1 -> 2"):
+        train(_compose(ov + ["agent.n_step=2", f"resume={workdir / 'part'}"]), workdir / "refused")
 
 
 def test_nan_loss_stops_training_with_a_clear_error(workdir, small, monkeypatch):

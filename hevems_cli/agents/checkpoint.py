@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from hevems_cli.configs.train import resume_free_keys
+from hevems_cli.configs.train import ADDED_SINCE_CHECKPOINT_FORMAT_2, resume_free_keys
 from hevems_cli.errors import HevError
 from hevems_cli.io import atomic_write
 from hevems_cli.tracking import resolve_run
@@ -40,12 +40,21 @@ def flat(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def learning_differences(old_cfg_d: dict, new_cfg_d: dict, free: set[str]) -> list[str]:
-    """Dotted keys whose values differ and that are not free (a free key frees its sub-keys)."""
-    def learned(d: dict) -> dict:
-        return {k: v for k, v in flat(d).items() if not any(k == f or k.startswith(f + ".") for f in free)}
+def with_added_keys(old_flat: dict, new_flat: dict) -> dict:
+    """A checkpoint's flat config with the keys added to the schema since it was written, at the value
+    that does what it did (`configs.train.ADDED_SINCE_CHECKPOINT_FORMAT_2`), where the run has them."""
+    added = {k: v for k, v in ADDED_SINCE_CHECKPOINT_FORMAT_2.items() if k in new_flat and k not in old_flat}
+    return {**old_flat, **added}
 
-    old, new = learned(old_cfg_d), learned(new_cfg_d)
+
+def learning_differences(old_cfg_d: dict, new_cfg_d: dict, free: set[str]) -> list[str]:
+    """Dotted keys whose values differ and that are not free (a free key frees its sub-keys); a key
+    the checkpoint predates counts at the value that does what the checkpoint's run did."""
+    def learned(d: dict) -> dict:
+        return {k: v for k, v in d.items() if not any(k == f or k.startswith(f + ".") for f in free)}
+
+    new_flat = flat(new_cfg_d)
+    old, new = learned(with_added_keys(flat(old_cfg_d), new_flat)), learned(new_flat)
     return sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
 
 
@@ -77,7 +86,8 @@ def load_checkpoint(ref: str, cfg) -> dict:
                        f"{CHECKPOINT_FORMAT} (train it again)")
     diff = learning_differences(ckpt["config"], config_dict(cfg), resume_free_keys(cfg))
     if diff:
-        old, new = flat(ckpt["config"]), flat(config_dict(cfg))
+        new = flat(config_dict(cfg))
+        old = with_added_keys(flat(ckpt["config"]), new)
         shown = ", ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:4])
         raise HevError(f"resume={ref}: the config differs from the checkpoint's in what is learned ({shown})")
     ckpt["path"] = str(path)

@@ -388,6 +388,23 @@ def resume_free_keys(cfg) -> set[str]:
     return out
 
 
+# Keys the schema gained after checkpoint format 2, each with the value that does what hev did before
+# the key existed: a checkpoint written before then lacks them and resumes as if it held that value.
+ADDED_SINCE_CHECKPOINT_FORMAT_2: dict[str, object] = {
+    "agent.n_step": 1,
+    "agent.action_search": 0,
+    "agent.action_search_weight": 1.0,
+    "agent.low_power_share": 0.0,
+    "agent.uniform_eps_start": 0.0,
+    "agent.uniform_eps_end": 0.0,
+    "agent.uniform_eps_decay_fraction": 0.3,
+    "agent.twin_critics": False,
+    "agent.target_noise_std": 0.0,
+    "agent.target_noise_clip": 0.5,
+    "agent.policy_delay": 1,
+}
+
+
 def register_agent_schemas(cs: ConfigStore | None = None) -> None:
     """`schema/agent/NAME`: what `conf/agent/NAME.yaml` extends."""
     cs = cs or ConfigStore.instance()
