@@ -165,6 +165,14 @@ def _changed(value):
     return f"{value}_other"
 
 
+def _parent(cfg_d: dict, key: str) -> tuple[dict, str]:
+    """The dict holding dotted `key` in a nested config, and the key's last part."""
+    *parents, leaf = key.split(".")
+    for p in parents:
+        cfg_d = cfg_d[p]
+    return cfg_d, leaf
+
+
 @pytest.mark.parametrize("agent", ["ddpg", "ddpg_expert", "dql"])
 def test_what_resume_may_change_is_what_the_schema_marks_free(agent):
     """(a) every key the schema marks free may change on resume; (b) every other key is refused,
@@ -176,10 +184,7 @@ def test_what_resume_may_change_is_what_the_schema_marks_free(agent):
     old = config_dict(cfg)
     for key, value in flat(old).items():
         new = json.loads(json.dumps(old))
-        node = new
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node[p]
+        node, leaf = _parent(new, key)
         node[leaf] = _changed(value)
         is_free = any(key == f or key.startswith(f + ".") for f in free)
         assert learning_differences(old, new, free) == ([] if is_free else [key]), key
@@ -188,10 +193,7 @@ def test_what_resume_may_change_is_what_the_schema_marks_free(agent):
 def _without(cfg_d: dict, keys: list[str]) -> dict:
     out = json.loads(json.dumps(cfg_d))
     for key in keys:
-        *parents, leaf = key.split(".")
-        node = out
-        for p in parents:
-            node = node[p]
+        node, leaf = _parent(out, key)
         del node[leaf]
     return out
 
@@ -217,10 +219,7 @@ def test_a_checkpoint_written_before_a_key_existed_counts_it_at_the_old_behaviou
     assert learning_differences(old, new, free) == []
     for key in added:  # a run that sets a new key away from the old behaviour is refused, by name
         changed = json.loads(json.dumps(new))
-        *parents, leaf = key.split(".")
-        node = changed
-        for p in parents:
-            node = node[p]
+        node, leaf = _parent(changed, key)
         node[leaf] = _changed(node[leaf])
         assert learning_differences(old, changed, free) == [key], key
 
