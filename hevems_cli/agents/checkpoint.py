@@ -47,14 +47,19 @@ def with_added_keys(old_flat: dict, new_flat: dict) -> dict:
     return {**old_flat, **added}
 
 
+def compared_configs(old_cfg_d: dict, new_cfg_d: dict) -> tuple[dict, dict]:
+    """The checkpoint's and the run's configs, flat, as resuming compares them: a key the checkpoint
+    predates counts at the value that does what the checkpoint's run did."""
+    new = flat(new_cfg_d)
+    return with_added_keys(flat(old_cfg_d), new), new
+
+
 def learning_differences(old_cfg_d: dict, new_cfg_d: dict, free: set[str]) -> list[str]:
-    """Dotted keys whose values differ and that are not free (a free key frees its sub-keys); a key
-    the checkpoint predates counts at the value that does what the checkpoint's run did."""
+    """Dotted keys whose values differ and that are not free (a free key frees its sub-keys)."""
     def learned(d: dict) -> dict:
         return {k: v for k, v in d.items() if not any(k == f or k.startswith(f + ".") for f in free)}
 
-    new_flat = flat(new_cfg_d)
-    old, new = learned(with_added_keys(flat(old_cfg_d), new_flat)), learned(new_flat)
+    old, new = map(learned, compared_configs(old_cfg_d, new_cfg_d))
     return sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
 
 
@@ -86,8 +91,7 @@ def load_checkpoint(ref: str, cfg) -> dict:
                        f"{CHECKPOINT_FORMAT} (train it again)")
     diff = learning_differences(ckpt["config"], config_dict(cfg), resume_free_keys(cfg))
     if diff:
-        new = flat(config_dict(cfg))
-        old = with_added_keys(flat(ckpt["config"]), new)
+        old, new = compared_configs(ckpt["config"], config_dict(cfg))
         shown = ", ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:4])
         raise HevError(f"resume={ref}: the config differs from the checkpoint's in what is learned ({shown})")
     ckpt["path"] = str(path)
