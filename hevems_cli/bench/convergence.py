@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import datetime
 import os
-import platform
-import statistics
 import sys
 import tempfile
 import time
@@ -35,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hevems_cli.bench import cpu_name, short_cycle_csv
+from hevems_cli.bench.harness import load_now, machine, median_range, python, short_cycle_csv, version
 from hevems_cli.errors import HevError
 from hevems_cli.io import write_json_atomic
 from hevems_cli.metrics import CHARGE_SUSTAINING_SOC
@@ -95,14 +93,6 @@ def run_figures(history: list[dict], soc_initial: float, final_gap_pct: float, f
         out[f"episodes_to_{pct:g}pct"] = hit["episode"] if hit else None
         out[f"wall_s_to_{pct:g}pct"] = hit["wall_s"] if hit else None
     return out
-
-
-def median_range(values, fmt: str) -> str:
-    """'median [min, max]' of the values that are not None ('-' when none)."""
-    vals = [float(v) for v in values if v is not None and np.isfinite(v)]
-    if not vals:
-        return "-"
-    return f"{statistics.median(vals):{fmt}} [{min(vals):{fmt}}, {max(vals):{fmt}}]"
 
 
 def summary_rows(runs: list[dict]) -> list[dict]:
@@ -166,7 +156,7 @@ def one_run(args) -> dict:
     result = train(cfg)
     s = result.summary
     history = evaluations(result.curve.to_dict("records"))
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    load = load_now()
     return {"agent": agent, "signal": signal, "seed": seed, "episodes": s["episodes"], "train_wall_s": s["train_wall_s"],
             "process_wall_s": time.perf_counter() - t0, "load_at_end": load, "history": history,
             **run_figures(history, cfg.problem.soc_initial, s["gap_to_dp_pct"], s["soc_final"])}
@@ -228,9 +218,8 @@ def table_from_journal(journal: Path) -> str:
 
 
 def _machine() -> str:
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (f"{cpu_name()} (load {load:.1f} at start), torch {torch.__version__} (1 thread per run, "
-            f"{WORKERS} runs at a time), numpy {np.__version__}, Python {platform.python_version()}")
+    return machine(f"torch {torch.__version__} (1 thread per run, {WORKERS} runs at a time)", version(np), python(),
+                   load=True)
 
 
 def chosen_signals(signals: str | None) -> list[str]:

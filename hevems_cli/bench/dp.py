@@ -26,7 +26,6 @@ the whole command under 10 s; issue 12: `hev dp cycle=udds` <= 1.5 s end to end.
 from __future__ import annotations
 
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -39,7 +38,7 @@ import numba
 import numpy as np
 
 from hevems_cli import tracking
-from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, spread, spread_text
+from hevems_cli.bench.harness import DEFAULT_REPEATS, machine, python, spread, spread_text, version
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.cycles import Cycle
@@ -53,9 +52,8 @@ DEFAULT = DPGridConfig(progress=False, cache=False)
 
 
 def _machine() -> str:
-    cpu = cpu_name()
-    return (f"{cpu}, numba {numba.__version__} ({numba.get_num_threads()} threads, "
-            f"{numba.threading_layer()} layer), numpy {np.__version__}, Python {platform.python_version()}")
+    return machine(f"numba {numba.__version__} ({numba.get_num_threads()} threads, {numba.threading_layer()} layer)",
+                   version(np), python())
 
 
 def _head(steps, n):

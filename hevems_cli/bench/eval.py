@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -33,15 +32,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hevems_cli.bench import cpu_name, spread, spread_text
+from hevems_cli.bench.harness import machine, python, spread, spread_text, version
 
 TARGET_US = 100.0
 
 
 def _machine() -> str:
-    cpu = cpu_name()
-    return (f"{cpu}, Python {platform.python_version()}, torch {torch.__version__}, "
-            f"torch threads {torch.get_num_threads()}")
+    return machine(python(), version(torch), f"torch threads {torch.get_num_threads()}")
 
 
 def _time(decide, ks, socs, repeats: int) -> np.ndarray:

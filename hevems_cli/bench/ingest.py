@@ -24,18 +24,16 @@ import datetime as dt
 import hashlib
 import io
 import os
-import platform
 import shutil
 import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import fastexcel
 import pandas as pd
 
-from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, spread, spread_text
 from hevems_cli.bench import synthetic_logs as gen
+from hevems_cli.bench.harness import DEFAULT_REPEATS, machine, python, spread, spread_text, timed, version
 from hevems_cli.catalog import read_catalog
 from hevems_cli.cycles import load_trip
 from hevems_cli.ingest.batch import ingest_direct
@@ -46,11 +44,9 @@ ROWS_QUICK = 3600 * 10
 
 
 def _machine() -> str:
-    cpu = cpu_name()
     import openpyxl  # a dev extra (the baseline reader): imported only when the benchmark runs
 
-    return (f"{cpu}, Python {platform.python_version()}, pandas {pd.__version__}, "
-            f"openpyxl {openpyxl.__version__}, fastexcel {fastexcel.__version__}")
+    return machine(python(), version(pd), version(openpyxl), version(fastexcel))
 
 
 def bench_file(rows: int, cache: Path = Path(".hev_cache/bench")) -> Path:
@@ -78,18 +74,12 @@ def bench_file(rows: int, cache: Path = Path(".hev_cache/bench")) -> Path:
     return path
 
 
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
-
-
 def _run_variants(variants, repeats: int) -> dict[str, list[float]]:
     """Seconds per variant and repeat; the variants take turns within each repeat."""
     seconds: dict[str, list[float]] = {name: [] for name, _fn in variants}
     for r in range(repeats):
         for name, fn in variants:
-            seconds[name].append(_timed(fn))
+            seconds[name].append(timed(fn))
             print(f"  repeat {r + 1}/{repeats} {name}: {seconds[name][-1]:.2f} s", flush=True)
     return seconds
 

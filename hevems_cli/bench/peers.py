@@ -31,7 +31,7 @@ import torch
 
 from hevems_cli.agents.data import TrainingData, build_training_data
 from hevems_cli.agents.train import train
-from hevems_cli.bench import cpu_name
+from hevems_cli.bench.harness import cell, machine, version
 from hevems_cli.configs import compose_typed
 from hevems_cli.dp import solve_cached
 from hevems_cli.env import HevEnv, obs_spec
@@ -188,22 +188,16 @@ def _row(method: str, settings: str, score: dict | None, wall_s: float, env_step
             **{f"wall_s_to_{pct}pct": reached.get(pct, (None, None))[1] for pct in (5, 3)}}
 
 
-def _fmt(x, nd: int = 1) -> str:
-    if x is None or (isinstance(x, float) and not np.isfinite(x)):
-        return "-"
-    return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
-
-
 def print_table(rows: list[dict]) -> None:
     print("| method | settings | % of DP | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s | "
           "episodes to 5 % | to 3 % | s to 5 % | s to 3 % |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         # outside the SoC correction's range the % of DP is an extrapolation (docs/train.md, "Gap to DP")
         mark = "" if r["soc_in_range"] else " (SoC outside the correction range)"
-        print(f"| {r['method']} | {r['settings']} | {_fmt(r['gap_to_dp_pct'], 2)}{mark} | {_fmt(r['soc_final'], 3)} | "
-              f"{_fmt(r['cost_vs_dp_pct'], 2)} | {r['wall_s']:.0f} | {r['env_steps_per_s']:,.0f} | "
-              f"{_fmt(r['episodes_to_5pct'])} | {_fmt(r['episodes_to_3pct'])} | {_fmt(r['wall_s_to_5pct'], 0)} | "
-              f"{_fmt(r['wall_s_to_3pct'], 0)} |")
+        print(f"| {r['method']} | {r['settings']} | {cell(r['gap_to_dp_pct'], 2)}{mark} | {cell(r['soc_final'], 3)} | "
+              f"{cell(r['cost_vs_dp_pct'], 2)} | {r['wall_s']:.0f} | {r['env_steps_per_s']:,.0f} | "
+              f"{cell(r['episodes_to_5pct'])} | {cell(r['episodes_to_3pct'])} | {cell(r['wall_s_to_5pct'], 0)} | "
+              f"{cell(r['wall_s_to_3pct'], 0)} |")
 
 
 def verdict(rows: list[dict]) -> list[str]:
@@ -284,9 +278,8 @@ def main(json_path: str | None = None, quick: bool = False, episodes: int | None
     settings = ("seed",) if quick else ("seed", "default")
     command = ("hev bench peers" + (" --quick" if quick else "") + (f" --episodes {episodes}" if episodes not in (3, 30)
                else "") + (f" --jobs {jobs}" if jobs > 1 else "") + (f" --json {json_path}" if json_path else ""))
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"machine: {cpu_name()} (load {load:.1f} at start), torch {torch.__version__} (1 thread), "
-          f"stable-baselines3 {sb3.__version__}\ncommand: {command}\n"
+    print(f"machine: {machine(f'torch {torch.__version__} (1 thread)', version(sb3, 'stable-baselines3'), load=True)}\n"
+          f"command: {command}\n"
           f"cycle {CYCLE}, {episodes} episodes each (the same env steps), seed 0, experiment=paper settings"
           f"{f', {jobs} runs at a time (one core each)' if jobs > 1 else ''}\n")
     tasks = [("ours", a, "seed", episodes, 0) for a in OURS]
@@ -336,7 +329,7 @@ def seeds_main(seeds: list[int], methods: list[str], episodes: int = 30, json_pa
         raise SystemExit(2)
     os.environ["HEV_NO_PROGRESS"] = "1"
     torch.set_num_threads(1)
-    print(f"machine: {cpu_name()}, torch {torch.__version__} (1 thread), stable-baselines3 {sb3.__version__}\n"
+    print(f"machine: {machine(f'torch {torch.__version__} (1 thread)', version(sb3, 'stable-baselines3'))}\n"
           f"cycle {CYCLE}, {episodes} episodes each, seeds {seeds}, experiment=paper settings\n")
     p = Problem.build(episodes)
     rows = []

@@ -28,7 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from hevems_cli import server
-from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, short_cycle_csv, spread
+from hevems_cli.bench.harness import (
+    DEFAULT_REPEATS,
+    cpu_name,
+    machine,
+    python,
+    short_cycle_csv,
+    spread,
+    spread_cell,
+)
 from hevems_cli.io import write_json_atomic
 from hevems_cli.tracking import StageRun, client, running_runs
 
@@ -105,16 +113,12 @@ def _print_tables(sweeps: list[dict], overhead: list[dict]) -> None:
           f"{'finished':>9} {'RUNNING':>8}")
     for r in rows:
         print(f"{r['launcher']:<15} {r['store']:<7} {r['jobs']:>4} {r['wall_s']['median']:>7.1f} "
-              f"{r['jobs_per_min']['median']:>9.1f} {_sp(r['x_basic'], '.2f'):>20} "
+              f"{r['jobs_per_min']['median']:>9.1f} {spread_cell(r['x_basic'], '.2f'):>20} "
               f"{r['children_finished_min']:>9} {r['left_running_max']:>8}")
     print(f"\n{'store':<7} {'ms/metric, 1 per call':>24} {'ms/metric, batched':>26}")
     for o in over:
         one, bat = o["ms_per_metric_single"], o["ms_per_metric_batched"]
-        print(f"{o['store']:<7} {_sp(one, '.3f'):>24} {_sp(bat, '.4f'):>26}")
-
-
-def _sp(s: dict, fmt: str) -> str:
-    return f"{s['median']:{fmt}}" if s["n"] == 1 else f"{s['median']:{fmt}} [{s['min']:{fmt}}, {s['max']:{fmt}}]"
+        print(f"{o['store']:<7} {spread_cell(one, '.3f'):>24} {spread_cell(bat, '.4f'):>26}")
 
 
 def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
@@ -126,7 +130,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
     load0 = os.getloadavg()
     command = (f"hev bench scale{' --quick' if quick else ''} --repeats {repeats}"
                + (f" --json {json_path}" if json_path else ""))
-    print(f"machine: {cpu_name()}, Python {sys.version.split()[0]}")
+    print(f"machine: {machine(python())}")
     print(f"command: {command}   load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
     sweeps, overhead = [], []
     t_start = time.perf_counter()

@@ -27,7 +27,6 @@ ratio (taken within one repeat) median [min, max].
 from __future__ import annotations
 
 import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -37,7 +36,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hevems_cli.bench import DEFAULT_REPEATS, cpu_name, spread, spread_text
+from hevems_cli.bench.harness import (
+    DEFAULT_REPEATS,
+    cell,
+    load_now,
+    machine,
+    median_or_none,
+    python,
+    spread,
+    spread_text,
+    version,
+)
 from hevems_cli.configs import compose_typed
 from hevems_cli.io import atomic_write, write_json_atomic
 
@@ -45,10 +54,7 @@ AGENTS = ("ddpg_expert", "ddpg", "dql")
 
 
 def _machine() -> str:
-    cpu = cpu_name()
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (f"{cpu} (load {load:.1f} at start), torch {torch.__version__} "
-            f"({torch.get_num_threads()} thread), numpy {np.__version__}, Python {platform.python_version()}")
+    return machine(f"torch {torch.__version__} ({torch.get_num_threads()} thread)", version(np), python(), load=True)
 
 
 def _compose(overrides: list[str]):
@@ -185,7 +191,7 @@ def _one_run(args) -> dict:
     cfg = _compose(["experiment=demo", f"agent={agent}", f"cycle={cycle}", f"seed={seed}", "tracking.enabled=false",
                     *overrides])
     s = _train(cfg, Path(out))
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    load = load_now()
     return {"agent": agent, "seed": seed, "load_at_end": load, "episodes": s["episodes"], "train_wall_s": s["train_wall_s"],
             "updates": s["updates"], "episodes_to_5pct": s["episodes_to_5pct"], "wall_s_to_5pct": s["wall_s_to_5pct"],
             "episodes_to_3pct": s["episodes_to_3pct"], "wall_s_to_3pct": s["wall_s_to_3pct"],
@@ -210,25 +216,25 @@ def _print_convergence(title: str, conv: list[dict]) -> dict:
           "final SoC | load |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in conv:
         print(f"| {r['agent']} | {r['seed']} | {r['episodes']} | {r['train_wall_s']:.0f} | "
-              f"{_fmt(r['episodes_to_5pct'])} | {_fmt(r['wall_s_to_5pct'], 0)} | {_fmt(r['episodes_to_3pct'])} | "
-              f"{_fmt(r['wall_s_to_3pct'], 0)} | {r['gap_to_dp_pct']:.2f} | {r['soc_final']:.3f} | "
+              f"{cell(r['episodes_to_5pct'])} | {cell(r['wall_s_to_5pct'], 0)} | {cell(r['episodes_to_3pct'])} | "
+              f"{cell(r['wall_s_to_3pct'], 0)} | {r['gap_to_dp_pct']:.2f} | {r['soc_final']:.3f} | "
               f"{r['load_at_end']:.1f} |")
     summary = {}
     for a in AGENTS:
         rs = [r for r in conv if r["agent"] == a]
-        summary[a] = {"median_episodes_to_5pct": _median([r["episodes_to_5pct"] for r in rs]),
-                      "median_episodes_to_3pct": _median([r["episodes_to_3pct"] for r in rs]),
-                      "median_wall_s_to_3pct": _median([r["wall_s_to_3pct"] for r in rs]),
+        summary[a] = {"median_episodes_to_5pct": median_or_none([r["episodes_to_5pct"] for r in rs]),
+                      "median_episodes_to_3pct": median_or_none([r["episodes_to_3pct"] for r in rs]),
+                      "median_wall_s_to_3pct": median_or_none([r["wall_s_to_3pct"] for r in rs]),
                       "reached_3pct": sum(r["episodes_to_3pct"] is not None for r in rs), "runs": len(rs),
-                      "median_final_gap_pct": _median([r["gap_to_dp_pct"] for r in rs])}
+                      "median_final_gap_pct": median_or_none([r["gap_to_dp_pct"] for r in rs])}
     ref = summary["ddpg_expert"]["median_episodes_to_3pct"]
     print("\n| agent | runs within 3 % | median episodes to 5 % | to 3 % | median s to 3 % | median final gap % | "
           "episodes to 3 % vs ddpg_expert |\n|---|---:|---:|---:|---:|---:|---:|")
     for a, s in summary.items():
         e3 = s["median_episodes_to_3pct"]
         ratio = f"{e3 / ref:.1f}x" if e3 is not None and ref else "-"
-        print(f"| {a} | {s['reached_3pct']}/{s['runs']} | {_fmt(s['median_episodes_to_5pct'])} | {_fmt(e3)} | "
-              f"{_fmt(s['median_wall_s_to_3pct'], 0)} | {_fmt(s['median_final_gap_pct'], 2)} | {ratio} |")
+        print(f"| {a} | {s['reached_3pct']}/{s['runs']} | {cell(s['median_episodes_to_5pct'])} | {cell(e3)} | "
+              f"{cell(s['median_wall_s_to_3pct'], 0)} | {cell(s['median_final_gap_pct'], 2)} | {ratio} |")
     return summary
 
 
@@ -243,17 +249,6 @@ def bench_paper(cycle: str, out_root: Path) -> dict:
 
 
 # ---------------------------------------------------------------- report
-
-
-def _fmt(x, nd=1):
-    if x is None or (isinstance(x, float) and not np.isfinite(x)):
-        return "-"
-    return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
-
-
-def _median(vals):
-    vals = [v for v in vals if v is not None]
-    return statistics.median(vals) if vals else None
 
 
 def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
