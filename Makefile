@@ -57,14 +57,14 @@ bench: $(STAMP)
 	$(BIN)/hev bench eval
 
 # every generated block of README.md, BENCHMARKS.md and docs/*.md from fresh runs, the demo and the
-# full benchmarks included (about an hour on 2 cores); `hev docs --help` for one block at a time
+# full benchmarks included (about an hour on 2 cores); `python -m hevems_dev.docs --help` for one block at a time
 docs: $(STAMP)
-	$(BIN)/hev docs --slow
+	$(BIN)/python -m hevems_dev.docs --slow
 
 # re-run the fast blocks (DP, simulate, ingest, CLI errors, config defaults; ~1 min) and fail on a
 # difference beyond each block's stated tolerance (tests/test_docs.py runs the same check)
 docs-check: $(STAMP)
-	$(BIN)/hev docs --check
+	$(BIN)/python -m hevems_dev.docs --check
 
 clean:
 	rm -rf outputs multirun mlartifacts mlflow.db .pytest_cache build dist

@@ -13,7 +13,6 @@ import importlib
 import inspect
 import subprocess
 import sys
-from pathlib import Path
 
 import typer
 
@@ -229,23 +228,6 @@ def bench_convergence(json_path: str = typer.Option(None, "--json", help="also w
         print(f"hev bench convergence: error: {exc}", file=sys.stderr)
         raise typer.Exit(2) from exc
     bench.main(json_path=json_path, quick=quick, seeds=seeds, signals=signals)
-
-
-@app.command("docs")
-def docs(check: bool = typer.Option(False, "--check", help="re-run the fast blocks and report what differs "
-                                    "(exit 1), writing nothing"),
-         only: list[str] = typer.Option(None, "--only", help="this block only (repeatable)"),
-         slow: bool = typer.Option(False, "--slow", help="also the slow blocks: demo and benchmarks"),
-         quick: bool = typer.Option(False, "--quick", help="slow blocks: the benchmarks' --quick variants"),
-         from_dir: str = typer.Option(None, "--from", help="demo block: an existing `hev demo` output folder "
-                                      "(outputs/demo/<time>) or eval run folder instead of a new run"),
-         root: str = typer.Option(".", help="the repository whose README.md, BENCHMARKS.md, docs/ to update")) -> None:
-    """Regenerate the generated blocks of README.md, BENCHMARKS.md and docs/*.md from fresh runs."""
-    from hevems_cli.docsgen import driver  # lazy (pandas, Hydra): see the module docstring
-
-    opts = driver.Options(root=Path(root).resolve(), check=check, only=tuple(only or ()), slow=slow, quick=quick,
-                          from_dir=Path(from_dir).resolve() if from_dir else None)
-    raise typer.Exit(driver.main(opts))
 
 
 @app.command("demo", context_settings=HYDRA_ARGS,

@@ -44,6 +44,6 @@ def ingest_base_log(ingest_cmap_trip):
     """A clean synthetic 10 Hz CAN/GPS log (logger headers and units) following that trip."""
     import datetime as dt
 
-    from hevems_cli.bench.synthetic_logs import make_log
+    from hevems_cli.ingest.synthetic import make_log
 
     return make_log(ingest_cmap_trip, dt.datetime(2007, 4, 9, 18, 52, 16), seed=0)

@@ -1,4 +1,4 @@
-"""`hev docs`: the generated blocks of README.md, BENCHMARKS.md and docs/*.md.
+"""`python -m hevems_dev.docs`: the generated blocks of README.md, BENCHMARKS.md and docs/*.md.
 
 The last test is `make docs-check`: it re-runs every fast block (DP, simulate, ingest, CLI errors)
 and the config defaults stated in prose, and fails where the docs no longer match a fresh run.
@@ -8,15 +8,16 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from hevems_cli.docsgen import compare, defaults, driver, markers
-from hevems_cli.docsgen.producers import Made, demo_reading
-from hevems_cli.docsgen.registry import BLOCKS, FAST, Block
-from hevems_cli.docsgen.runs import Runs, hev_executable
 from hevems_cli.errors import HevError
+from hevems_dev.docs import compare, defaults, driver, markers
+from hevems_dev.docs.producers import Made, demo_reading
+from hevems_dev.docs.registry import BLOCKS, FAST, Block
+from hevems_dev.docs.runs import Runs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -113,14 +114,14 @@ def test_a_claim_at_the_end_of_a_sentence_is_read_whole():
     assert (key, value, strict) == ("ecms.k_p", "2000", True)
 
 
-def test_hev_docs_check_exits_1_naming_the_block_that_differs(tmp_path):
+def test_docs_check_exits_1_naming_the_block_that_differs(tmp_path):
     for rel in ("README.md", "BENCHMARKS.md", *(str(p.relative_to(REPO)) for p in (REPO / "docs").glob("*.md"))):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(REPO / rel, tmp_path / rel)
     readme = tmp_path / "README.md"
     readme.write_text(readme.read_text().replace("(exit code 2)", "(exit code 3)", 1))
-    res = subprocess.run([*hev_executable(), "docs", "--check", "--only", "cli-errors", "--root", str(tmp_path)],
-                         capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-m", "hevems_dev.docs", "--check", "--only", "cli-errors", "--root",
+                          str(tmp_path)], cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 1, res.stderr
     (line,) = [ln for ln in res.stderr.splitlines() if "[cli-errors]" in ln]
     assert "README.md [cli-errors] line" in line and "3 -> 2" in line

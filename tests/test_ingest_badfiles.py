@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hevems_cli.bench.synthetic_logs import BAD_KINDS, bad_log, write_csv, write_xlsx
 from hevems_cli.catalog import LOCK
 from hevems_cli.ingest.batch import ingest_direct
+from hevems_cli.ingest.synthetic import BAD_KINDS, bad_log, write_csv, write_xlsx
 
 DAY = "2007-04-09"
 REJECTED = {

@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from hevems_cli.bench.synthetic_logs import bad_log, write_xlsx
+from hevems_cli.ingest.synthetic import bad_log, write_xlsx
 
 HEV = str(Path(sys.executable).with_name("hev"))
 

@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hevems_cli.bench.synthetic_logs import Noise, make_log, model_channels, write_xlsx
 from hevems_cli.catalog import load_trip_frame
 from hevems_cli.cycles import Cycle
 from hevems_cli.ingest.batch import ingest_direct
+from hevems_cli.ingest.synthetic import Noise, make_log, model_channels, write_xlsx
 
 V0, AMP, PERIOD_S, DURATION_S = 10.0, 3.0, 4.0, 120.0
 

@@ -34,8 +34,10 @@ from hevems_cli.paths import CONF_DIR, DATA_DIR
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
-# what the build reads (pyproject.toml, setup.py, MANIFEST.in); everything else stays behind
-SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "hevems_cli", "pipelines", "conf", "data")
+# what the build reads (pyproject.toml, setup.py, MANIFEST.in), and the lab (hevems_dev/) beside it as
+# in the checkout, so that only the package lists keep it out of the wheel; everything else stays behind
+SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "hevems_cli", "pipelines", "conf", "data",
+           "hevems_dev")
 BUILD_LITTER = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc", "*.egg-info")
 SHIPPED_PREFIX = "hevems_cli/_shipped/"
 
@@ -101,6 +103,15 @@ def test_wheel_carries_conf_and_data(wheel):
     assert shipped == _checkout_files(CONF_DIR) | _checkout_files(DATA_DIR)
     assert "hevems_cli/cli.py" in names and "pipelines/demo.py" in names
     assert not any(n.startswith("hydra_plugins/") for n in names)
+
+
+def test_wheel_holds_the_product_not_the_lab(wheel):
+    """docs/ARCHITECTURE.md, "Product and lab": the stages and the user benchmarks ship; the docs
+    generator, the probes and the sample generators (hevems_dev/, beside it in the build tree) do not."""
+    names = set(zipfile.ZipFile(wheel).namelist())
+    assert (ROOT / "hevems_dev" / "docs" / "driver.py").is_file()  # the lab exists, and was in the build tree
+    assert not [n for n in names if n.startswith("hevems_dev/") or "docsgen" in n or "/probes/" in n]
+    assert {"hevems_cli/bench/harness.py", "hevems_cli/bench/ingest.py", "hevems_cli/ingest/synthetic.py"} <= names
 
 
 def test_wheel_metadata(wheel):

@@ -1,7 +1,7 @@
 """`hev bench ingest`: end-to-end ingest throughput on a generated 8-hour 10 Hz CAN/GPS log.
 
 The file: 288,000 rows x 20 columns (`--quick`: one hour, 36,000 rows), one sheet, made by
-`hevems_cli.bench.synthetic_logs` from the shipped CMAP trips (cached under .hev_cache/bench/, so its
+`hevems_cli.ingest.synthetic` from the shipped CMAP trips (cached under .hev_cache/bench/, so its
 generation is not timed). Variants, all on that same file in the same run:
 
 - `pandas + openpyxl: read only` (the baseline): `pd.read_excel(path, engine="openpyxl")`;
@@ -32,10 +32,10 @@ from pathlib import Path
 import fastexcel
 import pandas as pd
 
-from hevems_cli.bench import synthetic_logs as gen
 from hevems_cli.bench.harness import DEFAULT_REPEATS, machine, python, spread, spread_text, timed, version
 from hevems_cli.catalog import read_catalog
 from hevems_cli.cycles import load_trip
+from hevems_cli.ingest import synthetic as gen
 from hevems_cli.ingest.batch import ingest_direct
 from hevems_cli.io import write_json_atomic
 

@@ -1,4 +1,4 @@
-"""What `hev docs` does: regenerate the blocks into the files, or (`check`) compare them."""
+"""What `python -m hevems_dev.docs` does: regenerate the blocks into the files, or (`check`) compare them."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from hevems_cli.docsgen import defaults, markers
-from hevems_cli.docsgen.compare import differences
-from hevems_cli.docsgen.registry import BLOCKS, BY_NAME, FAST, PROSE, Block
-from hevems_cli.docsgen.runs import Runs
 from hevems_cli.errors import HevError
 from hevems_cli.io import atomic_write
+from hevems_dev.docs import defaults, markers
+from hevems_dev.docs.compare import differences
+from hevems_dev.docs.registry import BLOCKS, BY_NAME, FAST, PROSE, Block
+from hevems_dev.docs.runs import Runs
 
 
 @dataclass
@@ -29,11 +29,11 @@ def caption(block: Block, commands: tuple[str, ...], runs: Runs) -> str:
     tol = None if block.rel_tol is None else (
         "exactly" if block.rel_tol == 0 else f"numbers within {block.rel_tol:.2g} relative")
     if block.kind == FAST:
-        return (f"*Made by {made}; `hev docs --only {block.name}` rewrites this block, "
+        return (f"*Made by {made}; `python -m hevems_dev.docs --only {block.name}` rewrites this block, "
                 f"`make docs-check` re-runs it ({tol}).*")
     checked = ("not checked: timings and training vary run to run" if tol is None else
-               f"slow: `hev docs --check --slow` re-runs it, {tol}")
-    return f"*Made by {made} {runs.stamp()}; `hev docs --slow --only {block.name}` rewrites this block ({checked}).*"
+               f"slow: `python -m hevems_dev.docs --check --slow` re-runs it, {tol}")
+    return f"*Made by {made} {runs.stamp()}; `python -m hevems_dev.docs --slow --only {block.name}` rewrites this block ({checked}).*"
 
 
 def render(block: Block, runs: Runs) -> str:
@@ -50,7 +50,7 @@ def selected(opts: Options) -> list[Block]:
         named = [n for n in opts.only if BY_NAME[n].rel_tol is None]
         if named:
             raise HevError(f"--check: {', '.join(named)} cannot be compared with a fresh run (timings, "
-                           "training); regenerate with `hev docs --slow --only NAME`")
+                           "training); regenerate with `python -m hevems_dev.docs --slow --only NAME`")
         return [b for b in chosen if b.rel_tol is not None]
     return chosen
 
@@ -66,7 +66,7 @@ def check_markers(root: Path) -> list[str]:
         rel = str(path.relative_to(root))
         for name in markers.read_file_blocks(path):
             if name not in BY_NAME or BY_NAME[name].path != rel:
-                problems.append(f"{rel}: block {name!r} is not made by any command (hevems_cli/docsgen/registry.py)")
+                problems.append(f"{rel}: block {name!r} is not made by any command (hevems_dev/docs/registry.py)")
     for b in BLOCKS:
         if b.name not in markers.read_file_blocks(root / b.path):
             problems.append(f"{b.path}: block {b.name!r} has no markers")
@@ -118,8 +118,8 @@ def main(opts: Options) -> int:
     try:
         problems = run(opts)
     except HevError as exc:
-        print(f"hev docs: error: {exc}", file=sys.stderr)
+        print(f"hevems_dev.docs: error: {exc}", file=sys.stderr)
         return 2
     for p in problems:
-        print(f"hev docs: {p}", file=sys.stderr)
+        print(f"hevems_dev.docs: {p}", file=sys.stderr)
     return 1 if problems else 0

@@ -1,6 +1,6 @@
 """The `hev` commands behind the blocks, run as a user types them, in a scratch folder.
 
-Each command runs once per `hev docs` call (`Runs.hev` memoises by its arguments), so blocks that
+Each command runs once per `python -m hevems_dev.docs` call (`Runs.hev` memoises by its arguments), so blocks that
 quote the same run share it. Shipped data are found as in any working directory (a relative
 `data/...` that is not there is the shipped file); the scratch folder is removed at the end.
 """

@@ -17,9 +17,9 @@ from pathlib import Path
 import pandas as pd
 
 from hevems_cli.configs import compose_typed
-from hevems_cli.docsgen.runs import UNTRACKED, Runs
 from hevems_cli.errors import HevError
 from hevems_cli.evaluation.report import text_table
+from hevems_dev.docs.runs import UNTRACKED, Runs
 
 DP_CYCLES = ("udds", "hwfet", "wltc_class3b", "nedc", "cycle1", "cycle2")
 SIMULATE_CYCLES = ("udds", "cycle1", "cycle2")
@@ -202,7 +202,7 @@ def bench_table(stdout: str) -> str:
 
 
 def bench(name: str):
-    """A producer for `hev bench NAME` (with `--quick` under `hev docs --quick`): its printed output."""
+    """A producer for `hev bench NAME` (with `--quick` under `python -m hevems_dev.docs --quick`): its printed output."""
 
     def produce(runs: Runs) -> Made:
         args = ("bench", name, *(("--quick",) if runs.quick else ()))

@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hevems_cli.docsgen import producers
-from hevems_cli.docsgen.producers import Made
-from hevems_cli.docsgen.runs import Runs
+from hevems_dev.docs import producers
+from hevems_dev.docs.producers import Made
+from hevems_dev.docs.runs import Runs
 
 FAST, SLOW = "fast", "slow"
 
@@ -19,7 +19,7 @@ class Block:
     produce: Callable[[Runs], Made]
     kind: str = FAST
     # numbers, relative (text is compared exactly); None: not comparable (timings, training), so a
-    # slow block with a tolerance is checked by `hev docs --check --slow`, one without never
+    # slow block with a tolerance is checked by `python -m hevems_dev.docs --check --slow`, one without never
     rel_tol: float | None = 1e-3
 
 
@@ -43,5 +43,5 @@ BLOCKS = (
     Block("bench-scale", "BENCHMARKS.md", producers.bench("scale"), kind=SLOW, rel_tol=None),
 )
 BY_NAME = {b.name: b for b in BLOCKS}
-# files whose prose is scanned for "`key` defaults to VALUE" claims (docsgen.defaults)
+# files whose prose is scanned for "`key` defaults to VALUE" claims (hevems_dev.docs.defaults)
 PROSE = ("README.md", "BENCHMARKS.md", "docs/*.md")

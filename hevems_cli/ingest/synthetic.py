@@ -13,9 +13,10 @@ How a log is made (docs/ingest.md, "Sample 10 Hz logs"):
    some stops and drifts gently, plus correlated receiver noise and 1e-6 deg quantisation.
 `bad_log(kind, ...)` makes the deliberately broken files the tests feed to `hev ingest`.
 
-Tooling, not a stage: `hev bench ingest` makes its large log with it, the tests their logs, and
-`python tools/make_can10hz_samples.py` the shipped samples in data/raw/can10hz_sample. It lives in
-the installed package (not in tools/) because the benchmark, installed, needs it; no stage imports it.
+The readers' counterpart, not a stage (no stage imports it): it writes what the `can10hz` source
+reads. `hev bench ingest` makes its large log with it, the tests their logs, and
+`python -m hevems_dev.samples` (a checkout only) the shipped samples in data/raw/can10hz_sample. It is
+in the wheel because the benchmark, installed, needs it (docs/ARCHITECTURE.md, "Product and lab").
 """
 
 from __future__ import annotations

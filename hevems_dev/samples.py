@@ -1,9 +1,10 @@
 """Rewrite the shipped synthetic 10 Hz sample logs (data/raw/can10hz_sample) from CMAP trips.
 
-    python tools/make_can10hz_samples.py [--out DIR] [--catalog-dir DIR]
+    python -m hevems_dev.samples [--out DIR] [--catalog-dir DIR]
 
 Deterministic (fixed seeds, fixed workbook dates): a rerun gives the same bytes, so the shipped
-catalog's manifest stays current. How a log is made: hevems_cli/bench/synthetic_logs.py.
+catalog's manifest stays current. How a log is made: hevems_cli/ingest/synthetic.py.
+tests/dev/test_samples.py checks that a rerun rewrites the shipped files byte for byte.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hevems_cli.bench.synthetic_logs import make_log, write_csv, write_xlsx
+from hevems_cli.ingest.synthetic import make_log, write_csv, write_xlsx
 from hevems_cli.cycles import load_trip
 
 # The shipped samples: (file, sheets of (CMAP trip id, name)) -- short, clean trips of different vehicles
