@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hevems_cli.ingest.synthetic import make_log, write_csv, write_xlsx
 from hevems_cli.cycles import load_trip
+from hevems_cli.ingest.synthetic import make_log, write_csv, write_xlsx
 
 # The shipped samples: (file, sheets of (CMAP trip id, name)) -- short, clean trips of different vehicles
 SAMPLES = [

@@ -4,7 +4,9 @@ hevems_cli/cli.py -> pipelines/ (the stage layer) -> the library in hevems_cli/ 
 - no library module imports `pipelines` (any import form, `importlib` strings included);
 - no import cycle among the project's modules (top-level imports);
 - `MlflowClient(...)` is constructed in hevems_cli/tracking.py only;
-- no function is longer than 80 lines, except numba kernels (`@njit` / `@jit`).
+- no function is longer than 80 lines, except numba kernels (`@njit` / `@jit`);
+- the product (hevems_cli/, pipelines/) never imports the lab (hevems_dev/: docs generation, probes,
+  sample generators; not in the wheel), and the tests' shared fixtures do not import the benchmarks.
 Each test lists every offending file, so that one run shows all that is left to fix.
 """
 
@@ -16,7 +18,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-PACKAGES = ("hevems_cli", "pipelines")
+PACKAGES = ("hevems_cli", "pipelines", "hevems_dev")
+LAB = "hevems_dev"  # the repository-only package (docs/ARCHITECTURE.md, "Product and lab")
 CLI = "hevems_cli.cli"  # the top layer: the one library-side module allowed to import pipelines
 TRACKING = "hevems_cli.tracking"
 MAX_FUNCTION_LINES = 80
@@ -99,6 +102,31 @@ def test_no_library_module_imports_the_stage_layer():
                  if module.startswith("hevems_cli") and module != CLI
                  for line, name in imported_names(module, tree) if _names_pipelines(name)]
     assert not offenders, "library -> pipelines imports (only hevems_cli/cli.py may):\n" + "\n".join(offenders)
+
+
+def _names(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
+
+
+def test_the_product_never_imports_the_lab():
+    offenders = [f"{path.relative_to(REPO)}:{line} imports {name}"
+                 for module, (path, tree) in SOURCES.items() if not _names(module, LAB)
+                 for line, name in imported_names(module, tree) if _names(name, LAB)]
+    assert not offenders, "hevems_cli/pipelines -> hevems_dev imports (the wheel has no hevems_dev):\n" + "\n".join(offenders)
+
+
+def test_the_test_fixtures_do_not_import_the_benchmarks():
+    path = REPO / "tests" / "conftest.py"
+    names = [name for _, name in imported_names("conftest", ast.parse(path.read_text()))]
+    assert "hevems_cli.ingest.synthetic" in names  # the fixture log's generator: the library's
+    assert not [n for n in names if _names(n, "hevems_cli.bench")]
+
+
+def test_the_import_scan_sees_the_lab_and_its_absence():
+    tree = ast.parse("import hevems_dev.docs\nfrom hevems_cli import bench\n")
+    names = [n for _, n in imported_names("x", tree)]
+    assert _names(names[0], LAB) and not any(_names(n, LAB) for n in names[1:])
+    assert any(_names(n, "hevems_cli.bench") for n in names) and not _names("hevems_dev_x", LAB)
 
 
 def _top_level_imports(module: str, tree: ast.Module) -> set[str]:

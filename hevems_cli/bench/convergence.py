@@ -128,7 +128,9 @@ def table(rows: list[dict]) -> str:
 # ---------------------------------------------------------------- runs
 
 
-def _cycle_overrides(quick: bool, where: Path) -> list[str]:
+def cycle_overrides(quick: bool, where: Path) -> list[str]:
+    """The training cycle as overrides: the short cycle (written under `where`) with `quick`, else
+    the training cycle of `hev bench train`."""
     if quick:
         return ["cycle=file", f"cycle.path={short_cycle_csv(where)}", "cycle.name=short"]
     from hevems_cli.bench.train import _training_cycle
@@ -241,7 +243,7 @@ def main(json_path: str | None = None, quick: bool = False, seeds: int | None = 
     command = ("hev bench convergence" + (" --quick" if quick else "") + (f" --seeds {seeds}" if seeds else "")
                + (f" --signals {','.join(sigs)}" if signals else "") + (f" --json {json_path}" if json_path else ""))
     where = Path(tempfile.mkdtemp(prefix="hev-bench-convergence-"))
-    cycle = _cycle_overrides(quick, where)
+    cycle = cycle_overrides(quick, where)
     date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     print(f"machine: {_machine()}\ncommand: {command}\ndate: {date}\ntraining cycle: {cycle[-1].split('=')[-1]}")
     sys.stdout.flush()

@@ -1,8 +1,8 @@
 """The exact step optimum of price signals of any shape, scored by `hev eval` and the item-2 bounds
 (docs/train.md, "Charge sustaining on trips of vehicles never seen").
 
-    CYCLES=cycle1,cycle2,<trips> python tools/signal_shape_probe.py NAME=EXPR [...]
-    python tools/signal_shape_probe.py --score [NAME ...]
+    CYCLES=cycle1,cycle2,<trips> python -m hevems_dev.probes.signal_shape NAME=EXPR [...]
+    python -m hevems_dev.probes.signal_shape --score [NAME ...]
 
 Each EXPR is the price of charge lambda (g per unit SoC) as a Python expression of what a causal
 controller knows at the step: `soc`, `ref` (SoC_ref), `v` (speed at the step's end, m/s), `ke` (the
@@ -17,6 +17,8 @@ variants (or the NAMEs given), over the 15 held-out trips of
 conf/split/leave_vehicles_out.yaml, how many end within +-0.02 of SoC_0, how many cost at most
 1.05 x DP's Eq. 10 cost, both, the medians, and cycle1 / cycle2 (% of DP / final SoC / cost ratio).
 """
+from __future__ import annotations
+
 import json
 import math
 import os
@@ -27,17 +29,17 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from hevems_cli.evaluation import baselines as B
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
 from hevems_cli.paths import CONF_DIR
-from pipelines.runner import run_hydra
+from hevems_dev.probes._eval import eval_cycles, register
 
 OUT = Path("/tmp/signal_shape_probe")
 HELD_OUT = list(OmegaConf.load(CONF_DIR / "split" / "leave_vehicles_out.yaml").held_out)
 
 
 def shaped_policy(expr: str):
+    """`factory(case) -> policy(k, soc) -> W`: the ECMS argmin at the price `expr` (the module docstring)."""
     code = compile(expr, expr, "eval")
 
     def factory(case):
@@ -63,15 +65,16 @@ def shaped_policy(expr: str):
     return factory
 
 
-def score(names: list[str]) -> None:
-    rows = {c: json.loads((OUT / c / "summary.json").read_text())["methods"] for c in [*HELD_OUT, "cycle1", "cycle2"]}
-    names = names or [m for m in rows[HELD_OUT[0]] if m != "dp"]
+def score(names: list[str], out: Path = OUT, held_out: list[str] = HELD_OUT) -> None:
+    """The table of the module docstring, from the `hev eval` runs under `out`."""
+    rows = {c: json.loads((out / c / "summary.json").read_text())["methods"] for c in [*held_out, "cycle1", "cycle2"]}
+    names = names or [m for m in rows[held_out[0]] if m != "dp"]
     print("| signal | within +-0.02 | cost <= 1.05 | both | cost / DP, median | % of DP, median | misses | cycle1 | cycle2 |")
     print("|---|---:|---:|---:|---:|---:|---|---|---|")
     for m in names:
         within = cheap = both = 0
         costs, pcts, misses = [], [], []
-        for c in HELD_OUT:
+        for c in held_out:
             r, dp = rows[c][m], rows[c]["dp"]
             ok_soc, ratio = abs(r["soc_final"] - 0.6) <= 0.02, r["cost_total"] / dp["cost_total"]
             within += ok_soc
@@ -89,19 +92,14 @@ def score(names: list[str]) -> None:
               f"| {', '.join(misses)} | {cell('cycle1')} | {cell('cycle2')} |")
 
 
-def main(argv: list[str]) -> None:
+def main(argv: list[str], cycles: list[str] | None = None, out: Path = OUT) -> None:
     if argv[:1] == ["--score"]:
-        score(argv[1:])
+        score(argv[1:], out)
         return
     for arg in argv:
         name, expr = arg.split("=", 1)
-        B.BASELINES[name] = B.Baseline(name, "tab:green", B.policy_baseline(shaped_policy(expr)))
-    for cyc in os.environ.get("CYCLES", "cycle2").split(","):
-        sel = [f"cycle={cyc}"] if not cyc.startswith("cmap") else ["cycle=catalog", f"cycle.trip_id={cyc}"]
-        try:
-            run_hydra("eval", [*sel, "tracking.enabled=false", f"hydra.run.dir={OUT / cyc}", "eval.plots=false"])
-        except SystemExit as e:  # the stage exits; go on with the next cycle
-            print("exit", e)
+        register(name, shaped_policy(expr))
+    eval_cycles(cycles or os.environ.get("CYCLES", "cycle2").split(","), out)
 
 
 if __name__ == "__main__":

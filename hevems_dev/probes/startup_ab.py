@@ -1,7 +1,7 @@
 """Whole-process wall and CPU seconds of `hev dp cycle=udds` for several source trees, taking turns
 (BENCHMARKS.md, "Start-up": the per-change table and the parent-against-branch figures).
 
-    python tools/startup_ab.py REPEATS LABEL=TREE [LABEL=TREE ...] [-- extra overrides]
+    python -m hevems_dev.probes.startup_ab REPEATS LABEL=TREE [LABEL=TREE ...] [-- extra overrides]
 
 TREE is a source tree put first on PYTHONPATH (e.g. `git archive COMMIT | tar -x -C DIR`, its
 numba cache warmed by one run first: the first run of a fresh tree compiles the kernels). Each run
@@ -46,6 +46,7 @@ def _run(tree: str, extra: list[str]) -> tuple[float, float]:
     proc = subprocess.Popen([HEV, "dp", "cycle=udds", *extra], cwd=folder, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here: tell Popen, which would wait again
     wall = time.perf_counter() - t0
     err = proc.stderr.read().decode()[-500:]
     proc.stderr.close()
