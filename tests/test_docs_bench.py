@@ -1,8 +1,8 @@
-"""The benchmarks' spread: median and [min, max] over the repeats of one run (hevems_cli.bench)."""
+"""The benchmarks' spread: median and [min, max] over the repeats of one run (hevems_cli.bench.harness)."""
 
 from __future__ import annotations
 
-from hevems_cli.bench import spread, spread_text
+from hevems_cli.bench.harness import spread, spread_text
 from hevems_cli.bench.train import repeated
 
 
