@@ -9,8 +9,7 @@ defaults:
   - source: all
   - _self_
 
-input: null
-output: data/catalog
+# input (null: the source's shipped logs) and output (data/catalog) are the IngestConfig schema's defaults
 
 hydra:
   searchpath:

@@ -200,7 +200,9 @@ def _without(cfg_d: dict, keys: list[str]) -> dict:
 
 def test_every_key_added_since_format_2_is_a_schema_key_whose_default_does_what_hev_did_before():
     """The table holds keys of the schema, and each default is the value the table says reproduces
-    the run before the key existed (so a default run resumes an old checkpoint)."""
+    the run before the key existed (so a default run resumes an old checkpoint). The table is history,
+    not a copy of the defaults: were a default to move, the table's value stays (what the old code
+    did) and this expectation goes for that key (default runs then refuse those checkpoints, by name)."""
     defaults = {}
     for schema in AGENT_SCHEMAS.values():
         defaults.update({f"agent.{k}": v for k, v in flat(config_dict(schema())).items()})

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
 import numpy as np
 import pandas as pd
 import pytest
-import yaml
 from typer.testing import CliRunner
 
 from hevems_cli.cli import app
+from hevems_cli.configs import compose_typed
 from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.configs.simulate import RuleControllerConfig
 from hevems_cli.controllers.rule import rule_policy
@@ -21,7 +22,7 @@ from hevems_cli.errors import InputError
 from hevems_cli.model import api
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.build import build_powertrain
-from hevems_cli.paths import CONF_DIR, DATA_DIR
+from hevems_cli.paths import DATA_DIR
 
 MAPS = DATA_DIR / "maps/prius_jpn_advisor"
 RPM = 2 * math.pi / 60
@@ -40,13 +41,15 @@ def _raw_fuel():
     return df.iloc[:, 0].to_numpy(float), np.array([float(c) for c in df.columns[1:]]), df.iloc[:, 1:].to_numpy(float)
 
 
-def _vehicle_yaml() -> dict:
-    return yaml.safe_load((CONF_DIR / "vehicle/prius_jpn_advisor.yaml").read_text())
+def _vehicle_fields() -> dict:
+    """`vehicle=prius_jpn_advisor` as composed: its YAML on top of the schema's defaults (the values
+    it shares with the THS-II defaults are not restated there)."""
+    return dataclasses.asdict(compose_typed("simulate", ["vehicle=prius_jpn_advisor"]).vehicle)
 
 
 @pytest.fixture(scope="module")
 def cfg():
-    return VehicleConfig(**_vehicle_yaml())
+    return VehicleConfig(**_vehicle_fields())
 
 
 @pytest.fixture(scope="module")
@@ -203,7 +206,7 @@ def test_battery_is_40_modules_in_series_with_6_ah(pt, pb_w, soc):
 
 def test_vehicle_scalars_are_the_advisor_files():
     sc = pd.read_csv(MAPS / "vehicle_driveline_scalars.csv").set_index("parameter")["value"]
-    y = _vehicle_yaml()
+    y = _vehicle_fields()
     pairs = {
         "mass_kg": "veh_mass (saved vehicle override)", "drag_coeff": "veh_CD", "frontal_area_m2": "veh_FA",
         "air_density_kgpm3": "veh_air_density", "gravity_mps2": "veh_gravity", "wheel_radius_m": "wh_radius",
@@ -219,7 +222,7 @@ def test_vehicle_scalars_are_the_advisor_files():
 
 def test_unknown_map_format_is_an_input_error():
     with pytest.raises(InputError, match="map_format"):
-        build_powertrain(VehicleConfig(**{**_vehicle_yaml(), "map_format": "fastsim"}))
+        build_powertrain(VehicleConfig(**{**_vehicle_fields(), "map_format": "fastsim"}))
 
 
 # ---------------------------------------------------------------- operating line
@@ -299,7 +302,7 @@ def test_simulate_udds_runs_and_is_plausible(tmp_path, monkeypatch):
     steps = api.prepare_steps(ref_pt, Cycle.standard("udds"))
     tr = api.rollout(ref_pt, steps, rule_policy(RuleControllerConfig(), steps, ref_pt.pe_max_w), 0.6, 0.6, 500.0)
     ref = api.trajectory_figures(tr, steps.distance_m, ref_cfg.fuel_density_kgpl)
-    adv_cfg = VehicleConfig(**_vehicle_yaml())
+    adv_cfg = VehicleConfig(**_vehicle_fields())
     g_adv = equivalence_g_per_soc(adv_cfg.battery_capacity_ah, adv_cfg.battery_voc_v, adv_cfg.fuel_lhv_jpg)
     g_ref = equivalence_g_per_soc(ref_cfg.battery_capacity_ah, ref_cfg.battery_voc_v, ref_cfg.fuel_lhv_jpg)
     adv_l = (s["fuel_g"] + (0.6 - s["soc_final"]) * g_adv) / 749.0 / s["distance_km"] * 100

@@ -1,5 +1,3 @@
 # An ingested trip: cycle=catalog cycle.trip_id=ID [cycle.catalog_dir=DIR]
 name: catalog
 kind: catalog
-trip_id: null
-catalog_dir: data/catalog

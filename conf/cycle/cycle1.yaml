@@ -5,5 +5,4 @@
 name: cycle1
 kind: catalog
 trip_id: cmap_4113492_1_20070517T080202
-catalog_dir: data/catalog
 description: "CMAP trip 4113492_1 2007-05-17 08:02, mixed urban/suburban, 1813 s, 17.9 km (training cycle)"

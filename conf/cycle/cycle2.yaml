@@ -4,5 +4,4 @@
 name: cycle2
 kind: catalog
 trip_id: cmap_4116813_2_20070405T151200
-catalog_dir: data/catalog
 description: "CMAP trip 4116813_2 2007-04-05 15:12, suburban/urban, 1855 s, 27.7 km (unseen cycle)"

@@ -2,16 +2,15 @@
 # The seed's settings (Chen et al., Sec. 3.3 and Eq. 10-12): learning rate 0.001, discount 0.95,
 # 1000 episodes, replay memory 2000, batch 64, epsilon 1 * 0.001^t; state (v, a, SoC); engine
 # power in [0, 57] kW; the reward -(fuel + delta * dSoC^2) unshaped. Only what differs from our
-# defaults (docs/train.md, "Defaults and the paper"). The seed does not give an update ratio or
-# network sizes: ours are used. hev train experiment=paper agent=ddpg_expert cycle=cycle1
+# defaults (docs/train.md, "Defaults and the paper"): the learning rate, batch and state are ours
+# too (tests/test_config_defaults.py checks that experiment=paper composes to every seed value
+# above). The seed does not give an update ratio or network sizes: ours are used.
+# hev train experiment=paper agent=ddpg_expert cycle=cycle1
 agent:
   gamma: 0.95
   memory_size: 2000
-  batch_size: 64
-  lr_critic: 0.001
-  p_on_min_w: 0.0  # no gap: every power in [0, 57] kW can be asked for. DDPG's lr_actor, off band and low-power sliver: conf/experiment_agent/paper_ddpg*.yaml
+  p_on_min_w: 0.0  # no gap: every power in [0, 57] kW can be asked for. DDPG's low-power sliver and action search: conf/experiment_agent/paper_ddpg*.yaml
 env:
-  features: [speed, accel, soc]
   shaping: none
   action: power  # the seed's action: the engine power itself
 train:

@@ -1,3 +1,2 @@
 # experiment=paper, bc's actor: the seed's action range, engine power in [0, 57] kW (as paper_ddpg.yaml).
-lr_actor: 0.001
 action_low_w: 0.0

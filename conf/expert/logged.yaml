@@ -1,3 +1,3 @@
-# Expert actions: the engine-power channel logged with the trip (ingested 10 Hz sample logs carry p_engine_w).
+# Expert actions: the engine-power channel logged with the trip (ingested 10 Hz sample logs carry
+# p_engine_w, the default `expert.channel`).
 source: logged
-channel: p_engine_w

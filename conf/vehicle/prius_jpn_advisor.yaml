@@ -10,17 +10,17 @@ drag_coeff: 0.3             # scalars veh_CD (VEH_PRIUS_JPN.m)
 frontal_area_m2: 1.746      # scalars veh_FA (VEH_PRIUS_JPN.m)
 air_density_kgpm3: 1.2      # scalars veh_air_density (VEH_PRIUS_JPN.m)
 gravity_mps2: 9.81          # scalars veh_gravity (VEH_PRIUS_JPN.m)
-wheel_radius_m: 0.287       # scalars wh_radius (WH_PRIUS_JPN.m)
-final_drive_ratio: 3.93     # scalars fd_ratio (TX_PRIUS_CVT_JPN.m)
-ring_teeth: 78              # scalars tx_pg_r (TX_PRIUS_CVT_JPN.m)
-sun_teeth: 30               # scalars tx_pg_s (TX_PRIUS_CVT_JPN.m)
 # FC_PRIUS_JPN.m says 43 kW @ 4000 rpm; its max-torque table gives 75.2 lb-ft x 1.356 = 101.97 N*m at
 # 4000 rpm = 42.71 kW, the most the engine can deliver inside [1000, 4000] rpm.
 engine_power_max_w: 42700.0
-engine_speed_min_rpm: 1000.0  # lowest speed of the FC_PRIUS_JPN fuel map (PTC idles at 1200 rpm)
+# The same as the schema's (THS-II) defaults, so not restated here (tests/test_vehicle_advisor.py checks
+# the composed values against the scalars): wheel_radius_m (scalars wh_radius, WH_PRIUS_JPN.m),
+# final_drive_ratio (fd_ratio, TX_PRIUS_CVT_JPN.m), ring_teeth and sun_teeth (tx_pg_r, tx_pg_s),
+# engine_speed_min_rpm (lowest speed of the FC_PRIUS_JPN fuel map; PTC idles at 1200 rpm),
+# mg2_speed_max_rpm (top speed of MC_PRIUS_JPN_max_torque.csv and of its efficiency map) and
+# fuel_lhv_jpg (fc_fuel_lhv, FC_PRIUS_JPN.m).
 engine_speed_max_rpm: 4000.0  # top of the fuel map; PTC_PRIUS_JPN.m cs_max_fc_spd = 4000 rpm
 mg1_speed_max_rpm: 5500.0   # PTC_PRIUS_JPN.m cs_max_gc_spd = +-5500 rpm (= GC map's speed range)
-mg2_speed_max_rpm: 6000.0   # top speed of MC_PRIUS_JPN_max_torque.csv (and of its efficiency map)
 battery_model: table        # ESS_NIMH6 V_oc(SoC), R_dis(SoC), R_chg(SoC), x ess_module_num (scalars: 40)
 battery_table_file: ESS_NIMH6_module_Voc_R_vs_SoC.csv
 battery_capacity_ah: 6.0    # ESS_NIMH6.m ess_max_ah_cap (CSV comment header)
@@ -34,5 +34,4 @@ battery_r0_ohm: 1.076
 battery_p_discharge_max_w: 15400.0
 battery_p_charge_max_w: 23100.0
 accessory_power_w: 700.0    # scalars acc_elec_pwr (ACC_PRIUS_JPN.m), constant electrical load
-fuel_lhv_jpg: 42600.0       # scalars fc_fuel_lhv (FC_PRIUS_JPN.m)
 fuel_density_kgpl: 0.749    # scalars fc_fuel_den = 749 g/L (FC_PRIUS_JPN.m)

@@ -60,7 +60,8 @@ def check_fraction(key: str, value) -> None:
 
 @dataclass
 class VehicleConfig:
-    """A power-split vehicle: seed Table 1 scalars plus the component maps in `maps_dir`."""
+    """A power-split vehicle: seed Table 1 scalars plus the component maps in `maps_dir`. The
+    defaults are `vehicle=prius` (conf/vehicle/ holds what another vehicle changes)."""
 
     name: str = "prius"
     maps_dir: str = "data/maps/prius_thsii_lian"

@@ -97,7 +97,9 @@ class SegmentConfig:
     """How a log becomes trips (docs/ingest.md, "Segmentation")."""
 
     trip_gap_s: float = 300.0  # no samples for longer than this: the trip ended (parked)
-    repair_max_s: float = 10.0  # drop-outs up to this are interpolated; longer ones split the trip
+    # drop-outs up to this are interpolated; longer ones split the trip (a CAN stream that stops for
+    # longer than 10 s has really dropped out; CMAP's GPS outages: conf/ingest/source/cmap.yaml)
+    repair_max_s: float = 10.0
     standstill_s: float = 600.0  # standing still longer than this ends a trip
     standstill_speed_mps: float = 0.3
     idle_keep_s: float = 10.0  # idle kept at each side of a standstill split
@@ -107,14 +109,15 @@ class SegmentConfig:
 
 @dataclass
 class SourceConfig:
-    """A logger's file layout, column mapping and units, and the thresholds that suit it."""
+    """A logger's file layout, column mapping and units, and the thresholds that suit it. The
+    defaults are the 10 Hz CAN logger's (conf/ingest/source/can10hz.yaml adds its columns)."""
 
     name: str = "can10hz"
     description: str = ""
     input: str = "data/raw/can10hz_sample"  # default input (file or folder), resolved like any input
     patterns: list[str] = field(default_factory=lambda: ["*.xlsx", "*.csv"])
     recursive: bool = True
-    vehicle_id_from: VehicleIdFrom = VehicleIdFrom.stem_prefix
+    vehicle_id_from: VehicleIdFrom = VehicleIdFrom.stem_prefix  # can10hz: <vehicle>_<date>.xlsx
     vehicle_id: str | None = None  # for vehicle_id_from=fixed
     time: TimeConfig = field(default_factory=TimeConfig)
     # canonical SI name -> logger column; speed_mps is required, everything else optional

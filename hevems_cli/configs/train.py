@@ -226,7 +226,7 @@ class DQLConfig(AgentConfig):
     n_actions: int = 24
     eps_start: float = 1.0
     eps_end: float = 0.02
-    eps_decay_fraction: float = 0.3  # fraction of training over which epsilon falls linearly
+    eps_decay_fraction: float = 0.5  # fraction of training over which epsilon falls linearly
     target_update_every: int = 0  # hard target copy every N updates (0: soft updates with tau)
     double_q: bool = True
 
@@ -390,6 +390,10 @@ def resume_free_keys(cfg) -> set[str]:
 
 # Keys the schema gained after checkpoint format 2, each with the value that does what hev did before
 # the key existed: a checkpoint written before then lacks them and resumes as if it held that value.
+# History, not defaults (docs/ARCHITECTURE.md, "Where defaults live"): written out, never derived from
+# the schema, because what an older hev did does not move when a default does (were n_step's default
+# 3 one day, an old checkpoint still learned with one-step targets). Today every value is also the
+# key's default, so a default run resumes such a checkpoint (tests/test_train.py checks both).
 ADDED_SINCE_CHECKPOINT_FORMAT_2: dict[str, object] = {
     "agent.n_step": 1,
     "agent.action_search": 0,

@@ -1,14 +1,10 @@
 # 10 Hz CAN-bus + GPS logger in the seed's field list (.xlsx, one or more sheets, or .csv).
 # The shipped files in data/raw/can10hz_sample are SYNTHETIC (hevems_cli/bench/synthetic_logs.py).
-name: can10hz
+# The SourceConfig schema's defaults are this logger's (hevems_cli.configs.ingest): its name, input,
+# patterns, vehicle ids from <vehicle>_<date>.xlsx, the segmentation thresholds; only the rest is here.
 description: "10 Hz CAN/GPS logger, seed field list (time, speed, acceleration, distance, GPS, powers, MG torque/speed)"
-input: data/raw/can10hz_sample
-patterns: ["*.xlsx", "*.csv"]
-recursive: true
-vehicle_id_from: stem_prefix   # <vehicle>_<date>.xlsx
 time:
   column: Timestamp
-  kind: datetime
 # "Time [s]" (seconds since logger start) is in the files too but not needed: Timestamp is absolute
 columns:
   speed_mps: {column: "Speed [km/h]", unit: km/h}
@@ -29,12 +25,3 @@ columns:
   soc: {column: "SOC [%]", unit: "%"}
   fuel_rate_gps: {column: "Fuel Rate [g/s]", unit: g/s}
   p_brake_w: {column: "Brake Power [kW]", unit: kW}
-required: [speed_mps]
-segment:
-  trip_gap_s: 300
-  repair_max_s: 10     # a CAN stream that stops for longer than this has really dropped out
-  standstill_s: 600
-  standstill_speed_mps: 0.3
-  idle_keep_s: 10
-  min_duration_s: 60
-  min_distance_km: 0.1

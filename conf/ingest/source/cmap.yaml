@@ -5,23 +5,13 @@ name: cmap
 description: "CMAP/NREL TSDC household GPS speed logs, 1 Hz"
 input: data/realworld/cmap
 patterns: ["20*.csv"]   # day files; trips.csv is the survey's ground truth, not a log
-recursive: true
 vehicle_id_from: dir    # <sampno>_<vehno>
 time:
-  column: timestamp
-  kind: datetime
   format: "%Y-%m-%d %H:%M:%S"
 columns:
   speed_mps: {column: speed_mph, unit: mph}
   # despite its name this column is in mph/s: it equals the differenced speed_mph exactly
   # (slope 2.237 = 1/0.44704 against m/s^2, correlation 1.000); the consistency check proves it
   accel_mps2: {column: accel_meters_ps, unit: mph/s}
-required: [speed_mps]
 segment:
-  trip_gap_s: 300
   repair_max_s: 300
-  standstill_s: 600
-  standstill_speed_mps: 0.3
-  idle_keep_s: 10
-  min_duration_s: 60
-  min_distance_km: 0.1
