@@ -48,7 +48,7 @@ class ExportedActor(nn.Module):
         self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.actor.engine_power_w((x - self.centre) / self.scale)
+        return self.actor.env_action((x - self.centre) / self.scale)
 
 
 class ExportedQ(nn.Module):
@@ -201,7 +201,7 @@ def export_policy(policy, out_dir: Path, source: str = "", onnx: bool = True) ->
     # the eager policy's observation path: normalisation in numpy (float64), then its network
     obs = (x.astype(np.float64) - policy.spec.centre) / policy.spec.scale
     with torch.no_grad():
-        pol = policy.net.engine_power_w(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
+        pol = policy.net.env_action(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
     files: dict[str, dict] = {}
     output = _output(policy)
     # the agreement tolerance in the output's own unit (W, or the dimensionless equivalence action)

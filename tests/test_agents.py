@@ -9,10 +9,11 @@ import torch
 from numba import njit
 
 from hevems_cli.agents import load_policy
+from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition
 from hevems_cli.agents.data import CycleRef, TrainingData
-from hevems_cli.agents.ddpg import ActionMap
 from hevems_cli.agents.registry import make_agent
+from hevems_cli.agents.replay import ReplaySamples
 from hevems_cli.configs import compose_typed
 from hevems_cli.configs.common import ProblemConfig, TrackingConfig, VehicleConfig
 from hevems_cli.configs.train import (
@@ -224,7 +225,7 @@ def test_every_agent_stores_what_it_acted_and_learns_from_its_own_replay(name):
     if name == "dql":  # one row per step, the index of the level requested (not of the applied power)
         asked = np.concatenate(requests)
         assert len(agent.replay) == 6
-        assert np.array_equal(agent.levels_w[agent.replay.action[:6].astype(int)], asked)
+        assert np.array_equal(agent.levels[agent.replay.action[:6].astype(int)], asked)
     losses = agent.update(rng, 0.5)
     assert all(np.isfinite(v) for v in losses.values())
     net, meta = agent.export()
@@ -238,6 +239,56 @@ def test_every_agent_stores_what_it_acted_and_learns_from_its_own_replay(name):
 def test_an_agent_schema_refuses_another_agents_name():
     with pytest.raises(HevError, match="agent.name"):
         DDPGConfig(name="dql")
+
+
+@pytest.mark.parametrize("loss", ["mse", "huber"])
+def test_critic_loss_is_the_chosen_function_of_the_td_error(loss):
+    """Every replay row the same (obs 0, u 0, reward 5, terminal): the TD error is 5 - Q(0, 0) in each
+    row, so the reported loss is that error squared (mse) or |error| - 1/2 (Huber, delta 1, beyond 1)."""
+    cfg = compose_typed("train", ["agent=ddpg", f"agent.critic_loss={loss}", "agent.hidden=[8]",
+                                  "agent.batch_size=16", "agent.learning_starts=16"]).agent
+    agent = make_agent(cfg, 3, 22000.0, 1)
+    n = 32
+    agent.replay.add(np.zeros((n, 3), np.float32), np.zeros(n), np.full(n, 5.0), np.zeros((n, 3), np.float32),
+                     np.ones(n))
+    with torch.no_grad():
+        td = 5.0 - float(agent.critic(torch.zeros(1, 3), torch.zeros(1))[0])
+    assert abs(td) > 1.0  # beyond the Huber loss's quadratic part
+    info = agent.update(np.random.default_rng(0), 0.0)
+    expect = td ** 2 if loss == "mse" else abs(td) - 0.5
+    assert info["critic_loss"] == pytest.approx(expect, rel=1e-5)
+
+
+def test_ddpg_td3_and_ddpg_expert_are_settings_of_one_algorithm():
+    """One class behind agent=ddpg and agent=ddpg_expert; TD3 is ddpg's switches; only the
+    expert-guided agents (`is_guided`, one place) carry the expert guidance."""
+    from hevems_cli.agents.base import is_guided
+    from hevems_cli.agents.td3 import TD3
+
+    plain = make_agent(DDPGConfig(hidden=[8]), 3, 22000.0, 1)
+    td3 = make_agent(DDPGConfig(hidden=[8], twin_critics=True, target_noise_std=0.2, policy_delay=2), 3, 22000.0, 1)
+    guided = make_agent(DDPGExpertConfig(hidden=[8]), 3, 22000.0, 1)
+    assert type(plain) is type(td3) is type(guided) is TD3
+    assert plain.guide is None and td3.guide is None and guided.guide is not None
+    assert plain.critic2 is None and td3.critic2 is not None
+    assert [is_guided(c()) for c in (DDPGConfig, DDPGExpertConfig, DQLConfig, BCConfig)] == [False, True, False, True]
+
+
+def test_state_dict_keys_keep_the_policy_and_checkpoint_format():
+    """The key names policies (`policy/actor.pt`) and checkpoints written before the agents were
+    split by job hold: old files load only while these stay."""
+    actor = make_agent(DDPGConfig(hidden=[8]), 3, 22000.0, 1)
+    assert list(actor.actor.state_dict()) == ["action_low_w", "action_high_w", "p_on_min_w", "u_on",
+                                              "net.0.weight", "net.0.bias", "net.2.weight", "net.2.bias"]
+    assert sorted(actor.state()) == ["actor", "actor_opt", "actor_target", "critic", "critic_opt", "critic_target",
+                                     "n_updates", "ou_state", "replay"]
+    twin = make_agent(DDPGConfig(hidden=[8], twin_critics=True), 3, 22000.0, 1)
+    assert {"critic2", "critic2_target"} <= set(twin.state())
+    dql = make_agent(DQLConfig(hidden=[8]), 3, 22000.0, 1)
+    assert list(dql.q.state_dict()) == ["levels_w", "net.0.weight", "net.0.bias", "net.2.weight", "net.2.bias"]
+    assert sorted(dql.state()) == ["n_updates", "opt", "q", "q_target", "replay"]
+    bc = make_agent(BCConfig(hidden=[8]), 3, 22000.0, 1)
+    assert sorted(bc.state()) == ["actor", "actor_opt", "replay"]
 
 
 class _TwoPeakCritic(torch.nn.Module):
@@ -297,7 +348,7 @@ def test_paper_experiment_executes_the_seeds_action_set_with_an_engine_off_band(
     cfg = compose_typed("train", ["experiment=paper", f"agent={agent}"])
     a, pe_max_w = cfg.agent, 57000.0
     amap = ActionMap(a.action_low_w, pe_max_w, a.p_on_min_w, a.low_power_share)
-    executed = np.maximum(amap.to_w(np.linspace(-1.0, 1.0, 2000001)), 0.0)  # requests <= 0 run the engine off
+    executed = np.maximum(amap.to_action(np.linspace(-1.0, 1.0, 2000001)), 0.0)  # requests <= 0 run the engine off
     assert executed.min() == 0.0 and executed.max() == pytest.approx(pe_max_w)
     assert np.diff(np.unique(executed)).max() < 10.0  # no gap: consecutive powers 10 W apart at most
     assert amap.u_on > -0.95  # off covers more than 2.5 % of the unit range
@@ -323,11 +374,13 @@ def _constant_net(net: torch.nn.Sequential, value: float, action_weight: float =
             net[-1].bias.fill_(value - 2.0 * action_weight)
 
 
-def _handmade_batch(reward: list[float], done: list[float], steps: list[float] | None = None) -> dict:
+def _handmade_batch(reward: list[float], done: list[float], steps: list[float] | None = None) -> ReplaySamples:
     n = len(reward)
-    return {"action": np.zeros(n, np.float32), "next_obs": np.zeros((n, 3), np.float32),
-            "reward": np.asarray(reward, np.float32), "done": np.asarray(done, np.float32),
-            "steps": np.asarray(steps if steps is not None else [1.0] * n, np.float32)}
+    return ReplaySamples(obs=np.zeros((n, 3), np.float32), action=np.zeros(n, np.float32),
+                         reward=np.asarray(reward, np.float32), next_obs=np.zeros((n, 3), np.float32),
+                         done=np.asarray(done, np.float32), expert=np.full(n, np.nan, np.float32),
+                         steps=np.asarray(steps if steps is not None else [1.0] * n, np.float32),
+                         rows=np.arange(n), weights=np.ones(n, np.float32))
 
 
 def test_n_step_target_discounts_by_the_steps_a_row_spans():
@@ -336,8 +389,7 @@ def test_n_step_target_discounts_by_the_steps_a_row_spans():
     agent = make_agent(DDPGConfig(n_step=3, gamma=0.5, hidden=[8]), 3, 22000.0, 1)
     _constant_net(agent.critic.net, 0.0)
     _constant_net(agent.critic_target.net, 4.0)
-    td = agent._critic_step(torch.zeros(3, 3), _handmade_batch([1.0, 1.0, 1.0], [0.0, 0.0, 1.0], [3.0, 1.0, 2.0]),
-                            torch.ones(3))
+    td = agent._critic_step(torch.zeros(3, 3), _handmade_batch([1.0, 1.0, 1.0], [0.0, 0.0, 1.0], [3.0, 1.0, 2.0]))
     assert td.detach().numpy() == pytest.approx([1 + 0.125 * 4, 1 + 0.5 * 4, 1.0])
 
 
@@ -348,12 +400,12 @@ def test_twin_critics_bootstrap_from_the_smaller_target():
     for net, v in ((agent.critic.net, 0.0), (agent.critic2.net, 0.0), (agent.critic_target.net, 1.0),
                    (agent.critic2_target.net, 3.0)):
         _constant_net(net, v)
-    td = agent._critic_step(torch.zeros(2, 3), _handmade_batch([-2.0, -2.0], [0.0, 1.0]), torch.ones(2))
+    td = agent._critic_step(torch.zeros(2, 3), _handmade_batch([-2.0, -2.0], [0.0, 1.0]))
     assert td.detach().numpy() == pytest.approx([-2.0 + 0.5 * 1.0, -2.0])
     single = make_agent(DDPGConfig(gamma=0.5, hidden=[8]), 3, 22000.0, 1)
     _constant_net(single.critic.net, 0.0)
     _constant_net(single.critic_target.net, 3.0)
-    assert single._critic_step(torch.zeros(1, 3), _handmade_batch([-2.0], [0.0]), torch.ones(1)).item() \
+    assert single._critic_step(torch.zeros(1, 3), _handmade_batch([-2.0], [0.0])).item() \
         == pytest.approx(-2.0 + 0.5 * 3.0)
 
 
@@ -366,7 +418,7 @@ def test_target_policy_noise_is_clipped():
     _constant_net(agent.actor_target.net, 0.0)
     _constant_net(agent.critic_target.net, 0.0, action_weight=1.0)
     assert agent.critic_target(torch.zeros(3, 3), torch.tensor([-1.0, 0.2, 1.0])).detach().numpy() == pytest.approx([-1.0, 0.2, 1.0])
-    td = agent._critic_step(torch.zeros(256, 3), _handmade_batch([-1.0] * 256, [0.0] * 256), torch.ones(256))
+    td = agent._critic_step(torch.zeros(256, 3), _handmade_batch([-1.0] * 256, [0.0] * 256))
     off = np.abs(td.detach().numpy() + 1.0)
     assert off == pytest.approx(np.full(256, 0.5 * 0.3), abs=1e-5)
 
@@ -416,20 +468,20 @@ def test_a_low_power_sliver_keeps_every_power_requestable_on_a_share_of_the_rang
     low, high, p_on, s = -6000.0, 57000.0, 5000.0, 0.02
     amap = ActionMap(low, high, p_on, s)
     w = np.linspace(low, high, 6301)
-    assert np.allclose(amap.to_w(amap.to_unit(w)), w, atol=1e-6)
+    assert np.allclose(amap.to_action(amap.to_unit(w)), w, atol=1e-6)
     u = np.linspace(-1.0, 1.0, 400001)
-    p = amap.to_w(u)
+    p = amap.to_action(u)
     assert np.all(np.diff(p) >= 0) and np.abs(np.diff(p)).max() < 20.0  # no jump: steps of 5e-6 in u
     sliver = np.mean((p > 0) & (p <= p_on)) * 2.0  # measure in u
     assert sliver == pytest.approx(s * (1.0 - amap.u_on), abs=1e-4)
     gap = ActionMap(low, high, p_on)
     inside = (w > 0) & (w < p_on)
-    assert np.all(gap.to_w(gap.to_unit(w[inside])) == 0.0)  # the gap's powers are asked for as engine off
-    assert gap.u_low == gap.u_on and np.allclose(gap.to_w(gap.to_unit(w[w > p_on])), w[w > p_on])
+    assert np.all(gap.to_action(gap.to_unit(w[inside])) == 0.0)  # the gap's powers are asked for as engine off
+    assert gap.u_low == gap.u_on and np.allclose(gap.to_action(gap.to_unit(w[w > p_on])), w[w > p_on])
     actor = make_agent(DDPGConfig(p_on_min_w=p_on, low_power_share=s, hidden=[8]), 3, high, 1).actor
     obs = torch.as_tensor(np.random.default_rng(0).standard_normal((512, 3)) * 3.0, dtype=torch.float32)
     with torch.no_grad():
-        assert actor.engine_power_w(obs).double().numpy() == pytest.approx(amap.to_w(actor(obs).double().numpy()),
+        assert actor.env_action(obs).double().numpy() == pytest.approx(amap.to_action(actor(obs).double().numpy()),
                                                                             abs=0.05)
     with pytest.raises(HevError, match="low_power_share"):
         DDPGConfig(p_on_min_w=0.0, low_power_share=0.02)

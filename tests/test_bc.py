@@ -12,7 +12,7 @@ import torch
 from hevems_cli.agents.base import Transition
 from hevems_cli.agents.registry import is_guided, make_agent
 from hevems_cli.configs import compose_typed
-from hevems_cli.configs.train import BCConfig, DDPGExpertConfig
+from hevems_cli.configs.train import BCConfig, DDPGConfig, DDPGExpertConfig
 
 
 def test_bc_labels_are_ddpg_expert_bc_targets_in_the_same_action_space():
@@ -20,16 +20,16 @@ def test_bc_labels_are_ddpg_expert_bc_targets_in_the_same_action_space():
     ddpg_expert's BC term uses for the same expert power (engine off: the off band's middle)."""
     bc = make_agent(BCConfig(hidden=[8], batch_size=4, learning_starts=4), 3, 57000.0, 4)
     ref = make_agent(DDPGExpertConfig(hidden=[8]), 3, 57000.0, 4)
-    assert is_guided(bc)
+    assert is_guided(bc.cfg) and is_guided(ref.cfg) and not is_guided(DDPGConfig())
     expert = np.array([0.0, 6000.0, 20000.0, 57000.0])
     obs = np.arange(12.0).reshape(4, 3)
     request, from_expert = bc.act(obs, np.zeros(4), np.random.default_rng(0), expert)
-    assert from_expert.all() and np.array_equal(request, ref.expert_request_w(expert))
+    assert from_expert.all() and np.array_equal(request, ref.amap.expert_action(expert))
     bc.store(Transition(obs, request, request, np.zeros(4), obs, np.zeros(4, bool), expert, np.ones(4, bool)))
-    assert np.allclose(bc.replay.expert[:4], ref.bc_target(expert), atol=1e-6)
+    assert np.allclose(bc.replay.expert[:4], ref.guide.bc_target(expert), atol=1e-6)
     # greedy: the actor alone, never the expert
     greedy, used = bc.act(obs, np.zeros(4), None, expert, explore=False)
-    assert not used.any() and np.allclose(greedy, bc.amap.to_w(bc.greedy_unit(obs)))
+    assert not used.any() and np.allclose(greedy, bc.amap.to_action(bc.greedy_unit(obs)))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -70,7 +70,7 @@ def test_bc_training_episodes_are_dps(workdir):
     assert (r.curve["expert_fraction"] == 1.0).all()
     assert r.curve["fuel_g"].to_numpy() == pytest.approx(dp.figures["fuel_g"], rel=1e-12, abs=0.0)
     n = len(r.data.expert_w)
-    labels = r.agent.amap.to_unit(r.agent.expert_request_w(r.data.expert_w))
+    labels = r.agent.amap.to_unit(r.agent.amap.expert_action(r.data.expert_w))
     stored = r.agent.replay.expert[:2 * n].reshape(n, 2)  # the two envs' rows, step by step
     assert np.allclose(stored, labels[:, None], atol=1e-6)
     assert r.summary["episodes"] == 2 and np.isfinite(r.summary["gap_to_dp_pct"])

@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hevems_cli.agents.ddpg import DDPG
 from hevems_cli.agents.dql import DQL
 from hevems_cli.agents.policy import Policy, load_policy, save_policy
+from hevems_cli.agents.td3 import TD3
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.configs.simulate import EcmsConfig
@@ -131,17 +131,17 @@ def test_implied_actions_equal_the_per_level_search(pt, steps):
 
 
 def test_agents_store_equivalence_actions_as_asked():
-    ddpg = DDPG(DDPGConfig(), 3, 30000.0, 2, equivalence=True)
+    ddpg = TD3(DDPGConfig(), 3, 30000.0, 2, equivalence=True)
     request = np.array([-0.7, 0.4])
-    assert np.allclose(ddpg.to_w(ddpg.to_unit(request)), request)  # the identity map, no off band
+    assert np.allclose(ddpg.amap.to_action(ddpg.amap.to_unit(request)), request)  # the identity map, no off band
     assert np.allclose(ddpg.stored_unit(request, request), request)
     assert not ddpg.also_requested(request, request).any()
     dql = DQL(DQLConfig(), 3, 30000.0, 2, equivalence=True)
-    assert dql.levels_w[0] == -1.0 and dql.levels_w[-1] == 1.0
+    assert dql.levels[0] == -1.0 and dql.levels[-1] == 1.0
 
 
 def test_a_saved_equivalence_policy_needs_the_powertrain_and_decides_like_the_env(pt, steps, tmp_path):
-    agent = DDPG(DDPGConfig(hidden=[8]), obs_spec(ENV, PROBLEM.soc_ref).dim, pt.pe_max_w, 1, equivalence=True)
+    agent = TD3(DDPGConfig(hidden=[8]), obs_spec(ENV, PROBLEM.soc_ref).dim, pt.pe_max_w, 1, equivalence=True)
     spec = obs_spec(ENV, PROBLEM.soc_ref)
     meta = action_meta(ENV, pt)
     save_policy(tmp_path / "policy", agent, "ddpg", [8], spec, {}, meta)
@@ -159,7 +159,7 @@ def test_an_exported_equivalence_policy_outputs_its_action_and_says_how_to_use_i
     from hevems_cli import export as E
 
     spec = obs_spec(ENV, PROBLEM.soc_ref)
-    agent = DDPG(DDPGConfig(hidden=[8]), spec.dim, pt.pe_max_w, 1, equivalence=True)
+    agent = TD3(DDPGConfig(hidden=[8]), spec.dim, pt.pe_max_w, 1, equivalence=True)
     save_policy(tmp_path / "policy", agent, "ddpg", [8], spec, {}, action_meta(ENV, pt))
     policy = load_policy(tmp_path / "policy")
     m = E.export_policy(policy, tmp_path / "out", onnx=False)
@@ -169,5 +169,5 @@ def test_an_exported_equivalence_policy_outputs_its_action_and_says_how_to_use_i
     x = E.probe_features(list(spec.features), 16).astype(np.float32)
     y = E.eager_w(ts, x)
     obs = (x.astype(np.float64) - spec.centre) / spec.scale
-    expected = [policy._amap.to_w(float(u)) for u in agent.greedy_unit(obs)]
+    expected = [policy._amap.to_action(float(u)) for u in agent.greedy_unit(obs)]
     assert np.all(np.abs(y) <= 1.0) and np.allclose(y, expected, atol=1e-5)

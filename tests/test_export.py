@@ -11,8 +11,7 @@ import pytest
 import torch
 
 from hevems_cli import export as E
-from hevems_cli.agents.ddpg import Actor
-from hevems_cli.agents.dql import QNetwork
+from hevems_cli.agents.networks import Actor, QNetwork
 from hevems_cli.agents.policy import Policy
 from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.configs.train import EnvConfig

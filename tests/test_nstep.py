@@ -76,13 +76,13 @@ def test_envs_of_different_lengths_do_not_mix():
             assert by_obs[float(o)] == pytest.approx(float(r))
 
 
-def _feed(agent, rewards: list[float], request_w: np.ndarray, applied_w: np.ndarray) -> None:
+def _feed(agent, rewards: list[float], action: np.ndarray, applied_action: np.ndarray) -> None:
     t = len(rewards)
     for k in range(t):
-        agent.store(Transition(obs=np.full((1, 3), k, np.float32), request_w=request_w[k:k + 1],
-                               applied_w=applied_w[k:k + 1], reward=np.array([rewards[k]]),
+        agent.store(Transition(obs=np.full((1, 3), k, np.float32), action=action[k:k + 1],
+                               applied_action=applied_action[k:k + 1], reward=np.array([rewards[k]]),
                                next_obs=np.full((1, 3), k + 1, np.float32), done=np.array([k == t - 1]),
-                               expert_w=np.array([np.nan]), active=np.array([True])))
+                               expert_action=np.array([np.nan]), active=np.array([True])))
 
 
 def test_ddpg_stores_n_step_rows_and_the_moved_requests_with_them():
@@ -101,7 +101,7 @@ def test_ddpg_stores_n_step_rows_and_the_moved_requests_with_them():
     assert ret == pytest.approx([expect[int(o)] for o in obs])
     assert steps.tolist() == [2 if o < 3 else 1 for o in obs]
     ones = np.flatnonzero(obs == 1)
-    assert sorted(r.action[ones].tolist()) == pytest.approx(sorted(agent.to_unit(np.array([20000.0, 30000.0]))))
+    assert sorted(r.action[ones].tolist()) == pytest.approx(sorted(agent.amap.to_unit(np.array([20000.0, 30000.0]))))
     assert r.next_obs[ones, 0].tolist() == [3.0, 3.0]
 
 
@@ -114,7 +114,7 @@ def test_dql_and_the_expert_preload_store_the_same_n_step_returns():
     _feed(dql, rewards, w, w)
     assert dql.replay.reward[:5] == pytest.approx(expect)
     expert = make_agent(DDPGExpertConfig(n_step=3, gamma=0.9, hidden=[8]), 3, 22000.0, 1)
-    expert.preload([{"obs": np.arange(5, dtype=np.float32)[:, None].repeat(3, 1), "request_w": w, "applied_w": w,
+    expert.preload([{"obs": np.arange(5, dtype=np.float32)[:, None].repeat(3, 1), "action": w, "applied_action": w,
                      "reward": np.asarray(rewards), "next_obs": np.arange(1, 6, dtype=np.float32)[:, None].repeat(3, 1),
                      "done": np.r_[np.zeros(4, bool), True]}])
     assert expert.replay.n_permanent == 5

@@ -38,9 +38,10 @@ def test_prioritised_sampling_frequencies_match_priorities():
     expect = td ** alpha / np.sum(td ** alpha)
     counts = np.zeros(n)
     for _ in range(625):
-        rows, batch, _ = buf.sample(64, rng)
+        batch = buf.sample(64, rng)
+        rows = batch.rows
         np.add.at(counts, rows, 1)
-        assert np.array_equal(batch["action"], rows.astype(np.float32))  # rows and data agree
+        assert np.array_equal(batch.action, rows.astype(np.float32))  # rows and data agree
     draws = counts.sum()
     chi2 = float(np.sum((counts - draws * expect) ** 2 / (draws * expect)))
     # 19 degrees of freedom: P(chi2 > 43.8) = 0.001; stratified sampling only lowers the spread
@@ -56,7 +57,7 @@ def test_importance_weights_are_normalised_inverse_probabilities():
     _fill(buf, 8, rng)
     pr = np.array([1.0, 2.0, 3.0, 4.0, 1.0, 1.0, 2.0, 2.0])
     buf.update_priorities(np.arange(8), pr)
-    rows, _, w = buf.sample(16, rng, beta=0.5)
+    rows, w = buf.sample(16, rng, beta=0.5)[-2:]
     prob = pr[rows] / pr.sum()
     raw = (8 * prob) ** -0.5
     assert w == pytest.approx(raw / raw.max(), rel=1e-6)
@@ -74,9 +75,9 @@ def test_uniform_replay_ring_overwrites_oldest_and_keeps_permanent_rows():
     assert stored == {100.0, 101.0, 2.0, 3.0, 10.0, 11.0, 12.0}
     seen = set()
     for _ in range(200):
-        _, batch, w = buf.sample(8, rng)
-        seen |= set(batch["action"].tolist())
-        assert np.all(w == 1.0)
+        batch = buf.sample(8, rng)
+        seen |= set(batch.action.tolist())
+        assert np.all(batch.weights == 1.0)
     assert seen == stored
     assert np.isnan(buf.expert[buf.permanent:]).all() and buf.expert[0] == 0.5
     with pytest.raises(ValueError, match="permanent"):
@@ -93,7 +94,5 @@ def test_state_dict_round_trip_resumes_the_same_batches(prioritized):
     b.load_state_dict(a.state_dict())
     r1, r2 = np.random.default_rng(9), np.random.default_rng(9)
     for _ in range(5):
-        rows_a, batch_a, w_a = a.sample(16, r1, 0.7)
-        rows_b, batch_b, w_b = b.sample(16, r2, 0.7)
-        assert np.array_equal(rows_a, rows_b) and np.array_equal(w_a, w_b)
-        assert all(np.array_equal(batch_a[k], batch_b[k], equal_nan=True) for k in batch_a)
+        batch_a, batch_b = a.sample(16, r1, 0.7), b.sample(16, r2, 0.7)
+        assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(batch_a, batch_b, strict=True))

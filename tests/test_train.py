@@ -18,8 +18,8 @@ from typer.testing import CliRunner
 from hevems_cli.agents import load_policy
 from hevems_cli.agents.base import TrainingDivergedError
 from hevems_cli.agents.checkpoint import config_dict, flat, learning_differences
-from hevems_cli.agents.ddpg import DDPG
 from hevems_cli.agents.replay import ReplayBuffer
+from hevems_cli.agents.td3 import TD3
 from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
 from hevems_cli.configs import compose_typed
@@ -101,7 +101,7 @@ def test_sigterm_mid_round_checkpoints_at_the_round_end_and_resumes_identically(
     ov = small + ["agent=ddpg", "train.episodes=6", "train.num_envs=2", "train.checkpoint_every=100",
                   "train.eval_every=100", "agent.updates_per_step=0.1"]
     whole = train(_compose(ov), workdir / "whole")
-    update = DDPG.update
+    update = TD3.update
     calls = {"n": 0}
 
     def update_then_signal(self, *args):
@@ -110,10 +110,10 @@ def test_sigterm_mid_round_checkpoints_at_the_round_end_and_resumes_identically(
             os.kill(os.getpid(), signal.SIGTERM)
         return update(self, *args)
 
-    monkeypatch.setattr(DDPG, "update", update_then_signal)
+    monkeypatch.setattr(TD3, "update", update_then_signal)
     with pytest.raises(StageInterrupted) as exc, interruptible():
         train(_compose(ov), workdir / "killed")
-    monkeypatch.setattr(DDPG, "update", update)
+    monkeypatch.setattr(TD3, "update", update)
     assert exc.value.exit_code == 128 + signal.SIGTERM
     episode = torch.load(workdir / "killed/checkpoints/last.pt", weights_only=False)["loop"]["episode"]
     assert episode in (2, 4) and not (workdir / "killed/policy").exists()
@@ -246,9 +246,8 @@ def test_nan_loss_stops_training_with_a_clear_error(workdir, small, monkeypatch)
     sample = ReplayBuffer.sample
 
     def poisoned(self, *args, **kwargs):
-        rows, batch, w = sample(self, *args, **kwargs)
-        batch["reward"] = np.full_like(batch["reward"], np.nan)
-        return rows, batch, w
+        batch = sample(self, *args, **kwargs)
+        return batch._replace(reward=np.full_like(batch.reward, np.nan))
 
     monkeypatch.setattr(ReplayBuffer, "sample", poisoned)
     with pytest.raises(TrainingDivergedError, match="critic_loss is nan at episode 1"):
@@ -335,6 +334,8 @@ def test_training_on_a_set_of_cycles(workdir, small):
     ("agent=dql agent.bc_weight=5", "agent.bc_weight"),  # a DDPG-only key: not in the DQL schema
     ("agent=ddpg agent.expert_eps0=0.5", "agent.expert_eps0"),  # ddpg_expert-only
     ("agent.noise=pink", "agent.noise"),
+    ("agent.critic_loss=l1", "agent.critic_loss"),
+    ("agent=dql agent.critic_loss=huber", "agent.critic_loss"),  # DDPG agents only
     ("env.shaping=ecmz", "env.shaping"),
     ("agent.gamma=1.5", "agent.gamma"),
     ("train.episodes=0", "train.episodes"),

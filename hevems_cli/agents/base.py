@@ -1,6 +1,9 @@
 """What the training loop needs of an algorithm (`Agent`) and what it hands one per env step
 (`Transition`). Stable-Baselines3's split: the loop steps the env and calls the agent; the agent
 owns its networks, its replay and its exploration, and says what it stores and how it learns.
+
+Actions are in the env's units: the equivalence action a in [-1, 1] (`env.action=equivalence`,
+the default) or the requested engine power in W (`env.action=power`); their names carry no unit.
 """
 
 from __future__ import annotations
@@ -11,7 +14,14 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from hevems_cli.configs.train import EXPERT_AGENTS, AgentName
 from hevems_cli.errors import HevError
+
+
+def is_guided(agent_cfg) -> bool:
+    """Whether the agent trains from the expert's actions (ddpg_expert, bc: `configs.train.EXPERT_AGENTS`):
+    the one place that decides it (the session then builds the expert's actions, `td3.TD3` its guidance)."""
+    return AgentName(agent_cfg.name) in EXPERT_AGENTS
 
 
 def linear_epsilon(progress, start: float, end: float, decay_fraction: float):
@@ -31,21 +41,21 @@ class Transition:
     """One step of B envs: arrays over all envs, `active` says which took the step."""
 
     obs: np.ndarray
-    request_w: np.ndarray  # what the agent asked for
-    applied_w: np.ndarray  # what the env applied (projected)
+    action: np.ndarray  # what the agent asked for (the env's action)
+    applied_action: np.ndarray  # what the env applied (power actions: projected; equivalence: as asked)
     reward: np.ndarray  # the training signal (shaped when env.shaping is on)
     next_obs: np.ndarray
     done: np.ndarray
-    expert_w: np.ndarray  # the expert's engine power for the step (NaN: none)
+    expert_action: np.ndarray  # the expert's action for the step, in the env's units (NaN: none)
     active: np.ndarray
 
 
 class Agent(Protocol):
-    """An algorithm behind `hev train` (DDPG, ddpg_expert, DQL)."""
+    """An algorithm behind `hev train` (TD3 for ddpg / ddpg_expert, DQL, BC)."""
 
     def act(self, obs: np.ndarray, progress: np.ndarray, rng: np.random.Generator | None,
-            expert_w: np.ndarray | None = None, explore: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Requested engine power [B] (W) and which envs executed the expert's action."""
+            expert_action: np.ndarray | None = None, explore: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The env's action [B] and which envs executed the expert's action."""
 
     def reset_noise(self) -> None:
         """A new round of episodes starts (temporally correlated noise restarts)."""

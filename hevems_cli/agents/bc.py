@@ -1,5 +1,5 @@
 """Behaviour cloning of the expert (`agent=bc`): the reference point for expert guidance
-(issue 10, item 5). The actor is DDPG's (same network, same `ActionMap`, the same action space:
+(issue 10, item 5). The actor is DDPG's (`networks.Actor`, the same `ActionMap`, the same action space:
 engine power, or the equivalence action under `env.action=equivalence`) and regresses the expert's
 action for the state: |pi(s) - u_expert|^2, nothing else (no critic, no reward).
 
@@ -15,8 +15,9 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition
-from hevems_cli.agents.ddpg import SATURATION, ActionMap, Actor, squash
+from hevems_cli.agents.networks import Actor, saturation_penalty, squash
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import BCConfig
 
@@ -27,54 +28,40 @@ class BC:
     def __init__(self, cfg: BCConfig, obs_dim: int, pe_max_w: float, num_envs: int, equivalence: bool = False):
         self.cfg = cfg
         self.equivalence = bool(equivalence)
-        if self.equivalence:  # the action is a in [-1, 1] itself (as in agents.ddpg)
-            low_w, high_w, p_on_w = -1.0, 1.0, 0.0
-        else:
-            low_w = float(cfg.action_low_w)
-            high_w = float(cfg.action_high_w if cfg.action_high_w is not None else pe_max_w)
-            p_on_w = float(cfg.p_on_min_w)
-            if high_w > pe_max_w + 1e-6:
-                raise ValueError(f"agent.action_high_w: {high_w} exceeds the engine's P_max ({pe_max_w:.0f} W)")
-        self.amap = ActionMap(low_w, high_w, p_on_w)
-        self.actor = Actor(obs_dim, list(cfg.hidden), low_w, high_w, p_on_w)
+        self.amap = a = ActionMap.for_agent(cfg, pe_max_w, equivalence)  # as td3.TD3's
+        self.actor = Actor(obs_dim, list(cfg.hidden), a.low, a.high, a.p_on)
         self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
         self.replay = ReplayBuffer(obs_dim, cfg.memory_size)
-
-    def expert_request_w(self, expert_w: np.ndarray) -> np.ndarray:
-        """The expert's action as a request (engine off is the off band's middle, as for ddpg_expert)."""
-        if self.equivalence:
-            return np.asarray(expert_w, float)
-        return np.where(np.asarray(expert_w) <= 0.0, self.amap.off_request_w, expert_w)
 
     def greedy_unit(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             return self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(float)
 
-    def act(self, obs, progress, rng, expert_w=None, explore=True) -> tuple[np.ndarray, np.ndarray]:
+    def act(self, obs, progress, rng, expert_action=None, explore=True) -> tuple[np.ndarray, np.ndarray]:
         """Greedy: the actor. Training: the expert's action wherever there is one."""
-        own = self.amap.to_w(self.greedy_unit(obs))
-        if not explore or expert_w is None:
+        own = self.amap.to_action(self.greedy_unit(obs))
+        if not explore or expert_action is None:
             return own, np.zeros(len(own), bool)
-        has = np.isfinite(expert_w)
-        return np.where(has, self.expert_request_w(np.nan_to_num(expert_w)), own), has
+        has = np.isfinite(expert_action)
+        return np.where(has, self.amap.expert_action(np.nan_to_num(expert_action)), own), has
 
     def reset_noise(self) -> None:
         pass  # no exploration noise
 
     def store(self, t: Transition) -> None:
-        m = t.active & np.isfinite(t.expert_w)
-        target = self.amap.to_unit(self.expert_request_w(t.expert_w[m]))
+        m = t.active & np.isfinite(t.expert_action)
+        target = self.amap.to_unit(self.amap.expert_action(t.expert_action[m]))
         self.replay.add(t.obs[m], target, t.reward[m], t.next_obs[m], t.done[m], target)
 
     def ready(self) -> bool:
         return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
 
     def update(self, rng: np.random.Generator, progress: float) -> dict[str, float]:
-        _, batch, _ = self.replay.sample(self.cfg.batch_size, rng)
-        pre = self.actor.net(torch.as_tensor(batch["obs"])).squeeze(-1)
-        bc_loss = (squash(pre) - torch.as_tensor(batch["expert"])).pow(2).mean()
-        # DDPG's saturation guard: tanh has no gradient left beyond |pre| = SATURATION
-        loss = bc_loss + (pre.abs() - SATURATION).clamp(min=0.0).pow(2).mean()
+        batch = self.replay.sample(self.cfg.batch_size, rng)
+        pre = self.actor.net(torch.as_tensor(batch.obs)).squeeze(-1)
+        bc_loss = (squash(pre) - torch.as_tensor(batch.expert)).pow(2).mean()
+        # TD3's saturation guard: tanh has no gradient left beyond |pre| = SATURATION
+        loss = bc_loss + saturation_penalty(pre)
         self.opt.zero_grad()
         loss.backward()
         if self.cfg.grad_clip > 0:

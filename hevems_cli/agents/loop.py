@@ -49,14 +49,15 @@ class Session:
     env: object  # VecEnv, or its shaping wrapper
     agent: Agent
     rng: np.random.Generator
-    expert_w: np.ndarray | None = None  # per step of the training set, for agents guided by an expert
+    # the expert's action per step of the training set, in the env's units, for agents guided by an expert
+    expert_actions: np.ndarray | None = None
     state: LoopState = field(default_factory=LoopState)
 
     def expert_now(self) -> np.ndarray:
-        """The expert's engine power at each env's current step (NaN without an expert)."""
-        if self.expert_w is None:
+        """The expert's action at each env's current step (NaN without an expert)."""
+        if self.expert_actions is None:
             return np.full(self.env.num_envs, np.nan)
-        return self.expert_w[self.env.step_index()]
+        return self.expert_actions[self.env.step_index()]
 
 
 @dataclass
@@ -162,10 +163,10 @@ def run_round(s: Session) -> RoundStats:
     stats = RoundStats.start(ep_ids, n, soc_start)
     while env.active.any():
         active = env.active.copy()
-        expert_w = s.expert_now()
-        request_w, from_expert = agent.act(obs, progress, s.rng, expert_w)
-        next_obs, signal, done, applied_w, fuel_g = env.step(request_w)
-        agent.store(Transition(obs, request_w, applied_w, signal, next_obs, done, expert_w, active))
+        expert_action = s.expert_now()
+        action, from_expert = agent.act(obs, progress, s.rng, expert_action)
+        next_obs, signal, done, applied_action, fuel_g = env.step(action)
+        agent.store(Transition(obs, action, applied_action, signal, next_obs, done, expert_action, active))
         stats.add(env, signal, fuel_g, active, from_expert)
         s.state.env_steps += int(active.sum())
         obs = next_obs

@@ -74,10 +74,10 @@ def episode_rows(n: int, gamma: float, columns: dict[str, np.ndarray], reward: n
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def bootstrap_discount(cfg, batch: dict) -> torch.Tensor:
+def bootstrap_discount(cfg, batch) -> torch.Tensor:  # batch: a `replay.ReplaySamples`
     """gamma^m (1 - done) of the TD target, m the steps a row spans (one-step rows: gamma (1 - done),
     computed as before n-step returns existed, so one-step runs are unchanged to the bit)."""
-    not_done = 1.0 - torch.as_tensor(batch["done"])
+    not_done = 1.0 - torch.as_tensor(batch.done)
     if cfg.n_step == 1:
         return cfg.gamma * not_done
-    return torch.pow(torch.tensor(cfg.gamma, dtype=torch.float32), torch.as_tensor(batch["steps"])) * not_done
+    return torch.pow(torch.tensor(cfg.gamma, dtype=torch.float32), torch.as_tensor(batch.steps)) * not_done

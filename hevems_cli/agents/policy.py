@@ -2,7 +2,8 @@
 
 `policy.json` holds everything needed to rebuild the network and its observation: the agent,
 the network sizes, the observation features with their normalisation, the action mapping
-(DDPG: `ActionMap` bounds action_low_w, p_on_min_w, action_high_w; DQL: the engine-power levels) and the
+(DDPG: `ActionMap` bounds action_low_w, p_on_min_w, action_high_w; DQL: the levels `levels_w`; W under
+power actions, the equivalence action's bounds under equivalence actions) and the
 training config. `Policy.engine_power_w(steps, k, soc)` builds the observation with the
 environment's own kernel (`hevems_cli.env.observe_batch`), so a policy run by
 `model.api.rollout` makes exactly the decisions it made in the training environment.
@@ -64,7 +65,7 @@ class Policy:
         self.action = meta.get("action")  # env.equivalence.action_meta, or None (power actions)
         self._split = new_split_buffer()
         if self.kind == "actor":
-            from hevems_cli.agents.ddpg import ActionMap
+            from hevems_cli.agents.action_map import ActionMap
 
             self._amap = ActionMap(meta["action_low_w"], meta["action_high_w"], meta.get("p_on_min_w", 0.0),
                                    meta.get("low_power_share", 0.0))
@@ -99,7 +100,7 @@ class Policy:
             out = self.net(obs)
         if self.kind == "q":
             return float(self.meta["levels_w"][int(out.argmax(dim=-1)[0])])
-        return float(self._amap.to_w(float(out.double().numpy()[0])))
+        return float(self._amap.to_action(float(out.double().numpy()[0])))
 
     def engine_power_w(self, steps, k: int, soc: float, pt=None) -> float:
         """The requested engine power (W) at step k of `steps` with the battery at `soc` (`pt`, the
@@ -121,8 +122,7 @@ class Policy:
 
 
 def _build_net(meta: dict) -> torch.nn.Module:
-    from hevems_cli.agents.ddpg import Actor
-    from hevems_cli.agents.dql import QNetwork
+    from hevems_cli.agents.networks import Actor, QNetwork
 
     if meta["kind"] == "q":
         return QNetwork(meta["obs_dim"], meta["hidden"], np.asarray(meta["levels_w"], float))

@@ -1,17 +1,19 @@
 """`agent.name` -> the class behind it. A new algorithm: its config dataclass in
-`hevems_cli.configs.train` (+ `conf/agent/NAME.yaml`), a class with the `Agent` protocol, one line here."""
+`hevems_cli.configs.train` (+ `conf/agent/NAME.yaml`), a class with the `Agent` protocol, one line here.
+`ddpg` and `ddpg_expert` are both `td3.TD3`: their configs' settings make the difference."""
 
 from __future__ import annotations
 
-from hevems_cli.agents.base import Agent
+from hevems_cli.agents.base import Agent, is_guided
 from hevems_cli.agents.bc import BC
-from hevems_cli.agents.ddpg import DDPG
-from hevems_cli.agents.ddpg_expert import DDPGExpert
 from hevems_cli.agents.dql import DQL
+from hevems_cli.agents.td3 import TD3
 from hevems_cli.configs.train import AGENT_SCHEMAS, AgentConfig, AgentName
 from hevems_cli.errors import HevError
 
-AGENTS: dict[AgentName, type] = {AgentName.ddpg: DDPG, AgentName.ddpg_expert: DDPGExpert, AgentName.dql: DQL,
+__all__ = ["AGENTS", "is_guided", "make_agent"]
+
+AGENTS: dict[AgentName, type] = {AgentName.ddpg: TD3, AgentName.ddpg_expert: TD3, AgentName.dql: DQL,
                                  AgentName.bc: BC}
 
 
@@ -26,8 +28,3 @@ def make_agent(agent_cfg: AgentConfig, obs_dim: int, pe_max_w: float, num_envs: 
         return AGENTS[name](agent_cfg, obs_dim, pe_max_w, num_envs, equivalence)
     except ValueError as exc:  # the action map's bounds against the engine
         raise HevError(str(exc)) from exc
-
-
-def is_guided(agent: Agent) -> bool:
-    """Whether the agent takes expert actions (ddpg_expert, bc)."""
-    return isinstance(agent, (DDPGExpert, BC))

@@ -11,9 +11,26 @@ generator's state resumes the exact same batches.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 FIELDS = ("obs", "action", "reward", "next_obs", "done", "expert", "steps")
+
+
+class ReplaySamples(NamedTuple):
+    """One sampled batch (Stable-Baselines3's `ReplayBufferSamples`, plus what prioritised replay
+    needs): the rows' columns (numpy, float32), the rows drawn and their importance weights."""
+
+    obs: np.ndarray
+    action: np.ndarray
+    reward: np.ndarray
+    next_obs: np.ndarray
+    done: np.ndarray
+    expert: np.ndarray  # the expert's unit action (NaN: none)
+    steps: np.ndarray  # env steps the row's reward spans
+    rows: np.ndarray
+    weights: np.ndarray
 
 
 class SumTree:
@@ -106,9 +123,9 @@ class ReplayBuffer:
         self.ptr = int((self.ptr + n) % self.capacity)
         self.n_ring = min(self.capacity, self.n_ring + n)
 
-    def sample(self, batch_size: int, rng: np.random.Generator, beta: float = 1.0):
-        """(rows, batch dict, importance weights). Uniform: weights 1. Prioritised: stratified over
-        the total priority; w_i = (N P(i))^-beta / max_batch w."""
+    def sample(self, batch_size: int, rng: np.random.Generator, beta: float = 1.0) -> ReplaySamples:
+        """A batch with its rows and importance weights. Uniform: weights 1. Prioritised: stratified
+        over the total priority; w_i = (N P(i))^-beta / max_batch w."""
         if self.tree is None:
             valid = self._valid_rows()
             rows = valid[rng.integers(0, len(valid), batch_size)]
@@ -123,8 +140,7 @@ class ReplayBuffer:
             prob = self.tree.get(rows) / total
             w = (len(self) * prob) ** (-beta)
             weights = (w / w.max()).astype(np.float32)
-        batch = {f: getattr(self, f)[rows] for f in FIELDS}
-        return rows, batch, weights
+        return ReplaySamples(*(getattr(self, f)[rows] for f in FIELDS), rows=rows, weights=weights)
 
     def update_priorities(self, rows: np.ndarray, td_error: np.ndarray) -> None:
         if self.tree is None:

@@ -2,7 +2,7 @@
 
 1. the training data (cycles, DP references, expert actions: `agents.data`);
 2. the env (`env.VecEnv`, wrapped for `env.shaping`: `env.shaping`), the agent
-   (`agents.registry.make_agent`), ddpg_expert's preloaded expert episodes;
+   (`agents.registry.make_agent`), ddpg_expert's preloaded expert episodes (`TD3.preload`);
 3. a checkpoint's state when resuming (`agents.checkpoint`);
 4. the loop (`agents.loop.train_loop`) with the greedy evaluation and progress callbacks plus
    the caller's (the stage adds checkpoints and MLflow metrics);
@@ -20,16 +20,16 @@ import numpy as np
 import pandas as pd
 import torch
 
-from hevems_cli.agents.base import Agent, TrainingDivergedError
+from hevems_cli.agents.base import Agent, TrainingDivergedError, is_guided
 from hevems_cli.agents.callbacks import GreedyEvaluation, ProgressBar
 from hevems_cli.agents.checkpoint import restore
 from hevems_cli.agents.data import TrainingData, build_training_data
-from hevems_cli.agents.ddpg_expert import DDPGExpert
 from hevems_cli.agents.loop import Callback, LoopState, Session, train_loop
 from hevems_cli.agents.policy import Policy
 from hevems_cli.agents.registry import make_agent
 from hevems_cli.agents.results import policy_rollouts, summarise
-from hevems_cli.configs.train import EXPERT_AGENTS, AgentName, Deploy, TrainConfig
+from hevems_cli.agents.td3 import TD3
+from hevems_cli.configs.train import Deploy, TrainConfig
 from hevems_cli.env.core import ObsSpec, VecEnv, obs_spec, play_open_loop
 from hevems_cli.env.equivalence import action_meta, implied_actions, wrap_action
 from hevems_cli.env.shaping import shape
@@ -65,14 +65,14 @@ def expert_actions(cfg: TrainConfig, td: TrainingData) -> np.ndarray | None:
                        for st, s, n in zip(d.steps, d.start, d.length, strict=True)])
 
 
-def expert_episodes(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, agent: DDPGExpert,
+def expert_episodes(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, agent: TD3,
                     expert: np.ndarray) -> list[dict]:
     """One episode per training cycle that executes the expert's actions, with the training signal."""
     env = _env(cfg, td, spec, 1)
     episodes = []
     for c in range(td.data.n_cycles):
         expert_c = expert[td.data.start[c]:td.data.start[c] + td.data.length[c]]
-        episodes.append(play_open_loop(env, c, agent.expert_request_w(expert_c)))
+        episodes.append(play_open_loop(env, c, agent.amap.expert_action(expert_c)))
     return episodes
 
 
@@ -81,7 +81,7 @@ def new_session(cfg: TrainConfig, data: TrainingData | None = None) -> Session:
     torch.set_num_threads(max(1, int(cfg.train.threads)))
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    guided = AgentName(cfg.agent.name) in EXPERT_AGENTS
+    guided = is_guided(cfg.agent)
     td = data if data is not None else build_training_data(cfg, need_expert=guided)
     if guided and td.expert_w is None:
         raise HevError(f"agent={cfg.agent.name} needs expert actions (expert=dp or expert=logged)")
@@ -90,7 +90,7 @@ def new_session(cfg: TrainConfig, data: TrainingData | None = None) -> Session:
     env = _env(cfg, td, spec, num_envs)
     agent = make_agent(cfg.agent, spec.dim, td.pt.pe_max_w, num_envs, action_meta(cfg.env, td.pt) is not None)
     expert = expert_actions(cfg, td) if guided else None
-    if isinstance(agent, DDPGExpert) and cfg.agent.expert_preload:
+    if guided and getattr(cfg.agent, "expert_preload", False):  # ddpg_expert's switch (bc has none)
         agent.preload(expert_episodes(cfg, td, spec, agent, expert))
     return Session(cfg, td, spec, env, agent, rng, expert)
 

@@ -47,6 +47,13 @@ class NoiseKind(StrEnum):
     ou = "ou"  # Ornstein-Uhlenbeck, per env
 
 
+class CriticLoss(StrEnum):
+    """The critic's loss of its TD errors (agents.td3.td_loss)."""
+
+    mse = "mse"  # squared error
+    huber = "huber"  # Huber, delta 1 (Stable-Baselines3's DQN)
+
+
 class Shaping(StrEnum):
     ecms = "ecms"
     feedback = "feedback"
@@ -148,7 +155,7 @@ class DDPGConfig(AgentConfig):
     # the actor's range instead of one point at the edge of its tanh
     action_low_w: float = -6000.0
     action_high_w: float | None = None  # None: the engine's P_max
-    # the share of the actor's engine-on range given to requests in (0, p_on_min_w] (agents.ddpg,
+    # the share of the actor's engine-on range given to requests in (0, p_on_min_w] (agents.action_map,
     # `ActionMap`); 0: they cannot be requested (a gap)
     low_power_share: float = 0.0
     # exploration noise: std as a fraction of the half action range, linearly from noise_std to
@@ -163,7 +170,7 @@ class DDPGConfig(AgentConfig):
     uniform_eps_start: float = 0.0
     uniform_eps_end: float = 0.0
     uniform_eps_decay_fraction: float = 0.3
-    # actor improvement by search (agents.ddpg, `_action_search_loss`): the actor is also pulled to
+    # actor improvement by search (agents.td3, `TD3._policy_loss`): the actor is also pulled to
     # the best of this many unit actions on [-1, 1] where the critic rates it higher (0: off, the
     # default: with the default signal it measured no gain; experiment=paper turns it on, 16)
     action_search: int = 0
@@ -175,6 +182,8 @@ class DDPGConfig(AgentConfig):
     target_noise_std: float = 0.0  # std of the target action's noise, unit action (TD3: 0.2)
     target_noise_clip: float = 0.5
     policy_delay: int = 1
+    # the critic's loss of its TD errors: mse (squared error) or huber (delta 1, in reward units)
+    critic_loss: CriticLoss = CriticLoss.mse
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -402,6 +411,7 @@ ADDED_SINCE_CHECKPOINT_FORMAT_2: dict[str, object] = {
     "agent.target_noise_std": 0.0,
     "agent.target_noise_clip": 0.5,
     "agent.policy_delay": 1,
+    "agent.critic_loss": "mse",
 }
 
 

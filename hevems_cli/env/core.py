@@ -261,26 +261,28 @@ class VecEnv:
 def run_open_loop(pt, data: TrainingSet, spec: ObsSpec, problem, cycle: int, engine_w: np.ndarray,
                   reward_scale_g: float = 1.0, dead_end_penalty_g: float = 200.0) -> dict:
     """One episode of cycle `cycle` with a fixed engine-power sequence (e.g. DP's or a log's).
-    Returns the transitions and totals: obs, applied_w, reward, next_obs, done, fuel_g, soc."""
+    Returns the transitions and totals: obs, action (the requests, W), applied_action (the applied
+    engine powers, W), reward, next_obs, done, fuel_g, soc."""
     return play_open_loop(VecEnv(pt, data, spec, problem, 1, reward_scale_g, dead_end_penalty_g), cycle, engine_w)
 
 
-def play_open_loop(env, cycle: int, engine_w: np.ndarray) -> dict:
-    """`run_open_loop` on a given one-env `VecEnv` or wrapper of one (`reward`: what its `step`
-    returns, e.g. the shaped training signal)."""
+def play_open_loop(env, cycle: int, actions: np.ndarray) -> dict:
+    """`run_open_loop` on a given one-env `VecEnv` or wrapper of one, with a fixed sequence of the
+    env's actions (engine powers in W, or a wrapper's, e.g. equivalence actions); `reward`: what its
+    `step` returns, e.g. the shaped training signal."""
     n = int(env.data.length[cycle])
     obs = env.reset(np.array([cycle]))
-    rec = {"obs": np.zeros((n, env.spec.dim)), "next_obs": np.zeros((n, env.spec.dim)), "applied_w": np.zeros(n),
-           "request_w": np.zeros(n), "reward": np.zeros(n), "done": np.zeros(n, bool), "fuel_g": np.zeros(n),
+    rec = {"obs": np.zeros((n, env.spec.dim)), "next_obs": np.zeros((n, env.spec.dim)), "applied_action": np.zeros(n),
+           "action": np.zeros(n), "reward": np.zeros(n), "done": np.zeros(n, bool), "fuel_g": np.zeros(n),
            "soc": np.zeros(n + 1)}
     rec["soc"][0] = env.soc[0]
     t = 0
     for t in range(n):
         rec["obs"][t] = obs[0]
-        rec["request_w"][t] = engine_w[t]
-        obs, r, done, applied, fuel = env.step(np.array([engine_w[t]], float))
+        rec["action"][t] = actions[t]
+        obs, r, done, applied, fuel = env.step(np.array([actions[t]], float))
         rec["next_obs"][t], rec["reward"][t], rec["done"][t] = obs[0], r[0], done[0]
-        rec["applied_w"][t], rec["fuel_g"][t], rec["soc"][t + 1] = applied[0], fuel[0], env.soc[0]
+        rec["applied_action"][t], rec["fuel_g"][t], rec["soc"][t + 1] = applied[0], fuel[0], env.soc[0]
         if done[0]:
             break
     m = t + 1

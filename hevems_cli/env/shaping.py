@@ -74,12 +74,12 @@ class ShapedEnv:
     def __getattr__(self, name):  # everything but `step` is the wrapped env's
         return getattr(self.env, name)
 
-    def step(self, request_w: np.ndarray):
+    def step(self, action: np.ndarray):
         soc_before = self.env.soc.copy()
-        obs, reward, done, applied_w, fuel_g = self.env.step(request_w)
+        obs, reward, done, applied_action, fuel_g = self.env.step(action)
         shaped = shaped_reward(self.mode, reward, self.lam[self.env.cyc], soc_before, self.env.soc, done, self.gamma,
                                self.soc_ref, self.k_p, self.target)
-        return obs, shaped, done, applied_w, fuel_g
+        return obs, shaped, done, applied_action, fuel_g
 
 
 def shape(env, env_cfg: EnvConfig, pt, refs, gamma: float, soc_ref: float):
