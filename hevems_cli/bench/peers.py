@@ -48,7 +48,7 @@ SB3_MISSING = 'hev bench peers: needs the optional extra: pip install "hevems[pe
 CYCLE = "udds"
 OURS = ("ddpg", "ddpg_expert", "dql")
 PEERS = ("DDPG", "TD3", "SAC", "DQN")
-DQN_LEVELS = 24  # as our DQL (conf/agent/dql.yaml)
+DQN_LEVELS = 24  # as our DQL (DQLConfig.n_actions)
 
 
 @dataclass
