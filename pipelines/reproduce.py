@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from hevems_cli.errors import HevError
-from hevems_cli.reproduce import plan as P
+from hevems_cli.reproduce import plan as reproduce_plan
 from hevems_cli.reproduce.build import build_plan
 from hevems_cli.reproduce.profile import load_profile
 
@@ -61,9 +61,9 @@ def _env(out: Path) -> dict:
     return env
 
 
-def _heartbeat(step: P.Step, est_s: float, t0: float, stop: threading.Event, log) -> None:
+def _heartbeat(step: reproduce_plan.Step, est_s: float, t0: float, stop: threading.Event, log) -> None:
     while not stop.wait(HEARTBEAT_S):
-        log(f"      ... {step.name}: {P.fmt_s(time.perf_counter() - t0)} of est {P.fmt_s(est_s)}")
+        log(f"      ... {step.name}: {reproduce_plan.fmt_s(time.perf_counter() - t0)} of est {reproduce_plan.fmt_s(est_s)}")
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -105,15 +105,15 @@ def _terminate_on_sigterm() -> None:
         signal.signal(signal.SIGTERM, handler)
 
 
-def _clear_stale(jobs: list[P.Job]) -> None:
+def _clear_stale(jobs: list[reproduce_plan.Job]) -> None:
     """A pending job's old summary.json must not pass for this run's if the stage fails."""
     for j in jobs:
-        for name in ("summary.json", P.STEP_FILE):
+        for name in ("summary.json", reproduce_plan.STEP_FILE):
             (j.dir / name).unlink(missing_ok=True)
 
 
-def run_step(step: P.Step, out: Path, env: dict, log, progress: bool) -> float:
-    todo = P.pending(step)
+def run_step(step: reproduce_plan.Step, out: Path, env: dict, log, progress: bool) -> float:
+    todo = reproduce_plan.pending(step)
     t0 = time.perf_counter()
     _clear_stale(todo)
     logfile = out / "logs" / f"{step.name}.log"
@@ -126,45 +126,45 @@ def run_step(step: P.Step, out: Path, env: dict, log, progress: bool) -> float:
             step.dir.mkdir(parents=True, exist_ok=True)
             _run_command(cmd, logfile, env)
         else:
-            for group in P.sweep_groups(step, todo):
-                args = P.sweep_args(step, group)
+            for group in reproduce_plan.sweep_groups(step, todo):
+                args = reproduce_plan.sweep_args(step, group)
                 log(f"      $ hev {shlex.join(args)[:300]}{' ...' if len(shlex.join(args)) > 300 else ''}")
                 _run_command([*_hev(), *args], logfile, env)
     finally:
         stop.set()
     wall = time.perf_counter() - t0
     missing = [j.name for j in todo if not (j.dir / "summary.json").exists()]
-    commit, conf = P.head_commit(), P.conf_digest()  # once per step, not per job
+    commit, conf = reproduce_plan.head_commit(), reproduce_plan.conf_digest()  # once per step, not per job
     for j in todo:
         if j.name not in missing:
-            P.mark_done(j, step, wall, commit, conf)
+            reproduce_plan.mark_done(j, step, wall, commit, conf)
     if missing:
         raise StepFailed(f"step {step.name}: no summary.json for {', '.join(missing)} (see {logfile})")
     return wall
 
 
-def run_plan(steps: list[P.Step], out: Path, log, progress: bool = True) -> dict:
+def run_plan(steps: list[reproduce_plan.Step], out: Path, log, progress: bool = True) -> dict:
     env = _env(out)
     t_all = time.perf_counter()
-    est_left = sum(s.estimate_s(P.pending(s)) for s in steps)
+    est_left = sum(s.estimate_s(reproduce_plan.pending(s)) for s in steps)
     walls: dict[str, float] = {}
-    conf = P.conf_digest()
+    conf = reproduce_plan.conf_digest()
     for i, s in enumerate(steps, 1):
-        todo = P.pending(s)
+        todo = reproduce_plan.pending(s)
         est = s.estimate_s(todo)
         if not todo:
             log(f"[{i}/{len(steps)}] {s.name}: done before, skipped ({len(s.jobs)} job(s))")
-            other = P.ran_with_other_conf(s, conf)
+            other = reproduce_plan.ran_with_other_conf(s, conf)
             if other:
                 log(f"      warning: {len(other)} of them ran with another conf/ (same arguments, so skipped): "
                     f"delete {s.dir} to run them with the current one")
             continue
-        log(f"[{i}/{len(steps)}] {s.name}: {len(todo)} job(s), est {P.fmt_s(est)}")
+        log(f"[{i}/{len(steps)}] {s.name}: {len(todo)} job(s), est {reproduce_plan.fmt_s(est)}")
         walls[s.name] = run_step(s, out, env, log, progress)
         est_left -= est
         elapsed = time.perf_counter() - t_all
-        log(f"[{i}/{len(steps)}] {s.name}: {P.fmt_s(walls[s.name])} (est {P.fmt_s(est)}); elapsed "
-            f"{P.fmt_s(elapsed)}, ETA {P.fmt_s(est_left)} left")
+        log(f"[{i}/{len(steps)}] {s.name}: {reproduce_plan.fmt_s(walls[s.name])} (est {reproduce_plan.fmt_s(est)}); elapsed "
+            f"{reproduce_plan.fmt_s(elapsed)}, ETA {reproduce_plan.fmt_s(est_left)} left")
     return walls
 
 
@@ -197,11 +197,11 @@ def main(argv: list[str] | None = None) -> int:
         log.close()
 
 
-def _run(a, cfg, out: Path, steps: list[P.Step], notes: list[str], log) -> int:
+def _run(a, cfg, out: Path, steps: list[reproduce_plan.Step], notes: list[str], log) -> int:
     progress = os.environ.get("HEV_NO_PROGRESS", "") in ("", "0")
     log(f"hev experiment reproduce: profile {cfg.name}, output {out} ({time.strftime('%Y-%m-%d %H:%M:%S %Z')})")
     log("plan (a job already finished with the same arguments is skipped):")
-    for line in P.format_plan(steps):
+    for line in reproduce_plan.format_plan(steps):
         log(line)
     for n in notes:
         log(f"  note: {n}")

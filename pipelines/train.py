@@ -1,6 +1,6 @@
 """`hev train`: DDPG, expert-guided DDPG or DQL on one or several training cycles (docs/train.md).
 
-The stage around `hevems_cli.agents.train.train`: it resolves `resume=`, adds the callbacks that
+The stage around `hevems_cli.agents.trainer.train`: it resolves `resume=`, adds the callbacks that
 write (checkpoints) and track (MLflow metrics every `train.log_every` episodes), and writes what
 the run returns: `policy/`, `learning_curve.csv|png`, `trajectory_<cycle>.parquet`,
 `soc_<cycle>.png`, and their MLflow artifacts.
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hevems_cli.agents import train as library
+from hevems_cli.agents import trainer
 from hevems_cli.agents.callbacks import Checkpointing
 from hevems_cli.agents.checkpoint import CHECKPOINT, config_dict, load_checkpoint
 from hevems_cli.agents.data import TrainingData
@@ -68,14 +68,14 @@ def train(cfg: TrainConfig, out_dir: Path | None = None, run: StageRun | None = 
     if out_dir is not None:
         callbacks.append(Checkpointing(Path(out_dir) / CHECKPOINT, config_dict(cfg), run.run_id))
     try:
-        result = library.train(cfg, callbacks, data, checkpoint)
+        result = trainer.train(cfg, callbacks, data, checkpoint)
     except StageInterrupted as exc:
         if out_dir is not None and (Path(out_dir) / CHECKPOINT).exists():
             run.log_artifact(Path(out_dir) / CHECKPOINT, "checkpoints")
             print(f"hev train: {exc} at the end of a round; checkpoint written, continue with "
                   f"resume={out_dir}")
         raise
-    run.set_tags({"hev.training_cycles": ",".join(result.data.data.names)})
+    run.set_tags({"hev.training_cycles": ",".join(result.training_data.training_set.names)})
     summary = result.summary
     if checkpoint is not None:
         summary["resumed_from"] = str(checkpoint.get("mlflow_run_id") or checkpoint["path"])
@@ -88,10 +88,10 @@ def train(cfg: TrainConfig, out_dir: Path | None = None, run: StageRun | None = 
     return summary
 
 
-def write_outputs(cfg: TrainConfig, result: library.TrainResult, out_dir: Path, run: StageRun) -> None:
+def write_outputs(cfg: TrainConfig, result: trainer.TrainResult, out_dir: Path, run: StageRun) -> None:
     name = str(cfg.agent.name)
     pdir = save_policy(out_dir / "policy", result.agent, name, list(cfg.agent.hidden), result.spec, config_dict(cfg),
-                       action_meta(cfg.env, result.data.pt))
+                       action_meta(cfg.env, result.training_data.pt))
     curve = result.curve
     atomic_write(out_dir / "learning_curve.csv", lambda q: curve.to_csv(q, index=False))
     files = [out_dir / "learning_curve.csv"]
@@ -99,9 +99,9 @@ def write_outputs(cfg: TrainConfig, result: library.TrainResult, out_dir: Path, 
         files.append(write_parquet_atomic(traj, out_dir / f"trajectory_{cycle}.parquet",
                                           {"cycle": cycle, "agent": name, "policy": "greedy actor"}))
     if cfg.train.plots and len(curve):
-        names = ", ".join(result.data.data.names)
+        names = ", ".join(result.training_data.training_set.names)
         files.append(plot_curve(curve, out_dir / "learning_curve.png", f"{name} on {names} (seed {cfg.seed})"))
-        for ref in result.data.refs:
+        for ref in result.training_data.refs:
             series = {name: result.trajectories[ref.name]}
             if ref.dp_trajectory is not None:
                 series["DP"] = ref.dp_trajectory

@@ -58,7 +58,7 @@ def test_bc_reaches_the_expert_on_states_its_network_can_interpolate(seed):
 def test_bc_training_episodes_are_dps(workdir):
     """Power actions from SoC_0 without spread: every training step executes DP's power, so each
     training episode's fuel is DP's; the labels are DP's powers as unit actions."""
-    from hevems_cli.agents.train import train
+    from hevems_cli.agents.trainer import train
     from hevems_cli.cycles import Cycle
     from hevems_cli.dp import solve_cached
 
@@ -69,8 +69,8 @@ def test_bc_training_episodes_are_dps(workdir):
     dp = solve_cached(cfg.vehicle, Cycle.standard("nycc"), cfg.problem, cfg.dp, cfg.dp.cache_dir)
     assert (r.curve["expert_fraction"] == 1.0).all()
     assert r.curve["fuel_g"].to_numpy() == pytest.approx(dp.figures["fuel_g"], rel=1e-12, abs=0.0)
-    n = len(r.data.expert_w)
-    labels = r.agent.amap.to_unit(r.agent.amap.expert_action(r.data.expert_w))
+    n = len(r.training_data.expert_w)
+    labels = r.agent.amap.to_unit(r.agent.amap.expert_action(r.training_data.expert_w))
     stored = r.agent.replay.expert[:2 * n].reshape(n, 2)  # the two envs' rows, step by step
     assert np.allclose(stored, labels[:, None], atol=1e-6)
     assert r.summary["episodes"] == 2 and np.isfinite(r.summary["gap_to_dp_pct"])

@@ -36,7 +36,7 @@ CycleRef = DPReference
 @dataclass
 class TrainingData:
     pt: object
-    data: TrainingSet
+    training_set: TrainingSet
     cycles: list[Cycle]
     refs: list[CycleRef]
     expert_w: np.ndarray | None = None  # per step of the concatenated set (NaN: none)

@@ -95,7 +95,7 @@ class RoundStats:
         mean_loss = {k: float(np.mean([x[k] for x in self.losses])) for k in self.losses[0]} if self.losses else {}
         out = []
         for j in range(self.n):
-            ref = td.refs[int(self.ep_ids[j] % td.data.n_cycles)]
+            ref = td.refs[int(self.ep_ids[j] % td.training_set.n_cycles)]
             fuel, soc_n, s0 = self.fuel_g[j], float(env.soc[j]), float(self.soc_start[j])
             out.append({"episode": int(self.ep_ids[j] + 1), "cycle": ref.name, "total_reward": float(self.reward[j]),
                         "shaped_return": float(self.shaped[j]), "cost_g": float(self.cost_g[j]),
@@ -158,7 +158,7 @@ def run_round(s: Session) -> RoundStats:
     soc_start = np.full(n, float(s.cfg.problem.soc_initial))
     if t.soc_initial_spread > 0.0:
         soc_start = soc_start + s.rng.uniform(-t.soc_initial_spread, t.soc_initial_spread, n)
-    obs = env.reset(ep_ids[:n] % s.td.data.n_cycles, soc_start)
+    obs = env.reset(ep_ids[:n] % s.td.training_set.n_cycles, soc_start)
     agent.reset_noise()
     stats = RoundStats.start(ep_ids, n, soc_start)
     while env.active.any():

@@ -15,8 +15,8 @@ from hevems_cli.model.api import rollout, trajectory_figures
 
 def greedy_eval(agent, td: TrainingData, spec, cfg) -> list[dict]:
     """The actor alone, no noise, no expert, on every training cycle at once (the seed's reward)."""
-    c = td.data.n_cycles
-    env = wrap_action(VecEnv(td.pt, td.data, spec, cfg.problem, c, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g),
+    c = td.training_set.n_cycles
+    env = wrap_action(VecEnv(td.pt, td.training_set, spec, cfg.problem, c, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g),
                       cfg.env, td.pt)
     obs = env.reset(np.arange(c))
     fuel, reward = np.zeros(c), np.zeros(c)
@@ -59,7 +59,7 @@ def policy_rollouts(cfg, td: TrainingData, policy: Policy) -> tuple[list[dict], 
     and trajectories (what `hev eval` would see)."""
     p = cfg.problem
     rows, trajectories = [], {}
-    for steps, ref in zip(td.data.steps, td.refs, strict=True):
+    for steps, ref in zip(td.training_set.steps, td.refs, strict=True):
         traj = rollout(td.pt, steps, policy.controller(steps, td.pt), p.soc_initial, p.soc_ref, p.delta)
         fig = trajectory_figures(traj, steps.distance_m, cfg.vehicle.fuel_density_kgpl)
         trajectories[ref.name] = traj
@@ -77,7 +77,7 @@ def summarise(cfg, td: TrainingData, state, rows: list[dict], stopped_early: boo
     """The run's summary from the loop's state and the deployed network's rollouts."""
     tot = totals(rows)
     summary = {
-        "agent": str(cfg.agent.name), "training_cycles": ",".join(td.data.names), "episodes": state.episode,
+        "agent": str(cfg.agent.name), "training_cycles": ",".join(td.training_set.names), "episodes": state.episode,
         "episodes_planned": cfg.train.episodes, "stopped_early": stopped_early, "updates": state.updates,
         "env_steps": state.env_steps, "train_wall_s": state.wall_s,
         "fuel_g": tot["fuel_g"], "soc_final": tot["soc_final"], "fuel_corrected_g": tot["fuel_corrected_g"],

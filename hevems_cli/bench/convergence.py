@@ -8,7 +8,7 @@ signals, where the signals are
     discount 0.95, one env), the greedy actor evaluated after every episode;
   - `default`: `hev train`'s defaults (equivalence action, the feedback-shaped signal, rounds of
     8 envs), the greedy actor evaluated after every round.
-Each job is `agents.train.train` of one config; the jobs run over 2 processes (spawn), one torch
+Each job is `agents.trainer.train` of one config; the jobs run over 2 processes (spawn), one torch
 thread each. Per run, from its learning curve's greedy evaluations (the actor alone on the
 training cycle, SoC-corrected gap to DP's fuel): the first evaluation within 5 % and 3 % of DP
 *at which the run is charge-sustaining* (|SoC_N - SoC_0| <= 0.02: a gap is only worth counting
@@ -150,7 +150,7 @@ def one_run(args) -> dict:
     agent, signal, seed, overrides = args
     os.environ["HEV_NO_PROGRESS"] = "1"
     torch.set_num_threads(1)
-    from hevems_cli.agents.train import train
+    from hevems_cli.agents.trainer import train
     from hevems_cli.configs import compose_typed
 
     cfg = compose_typed("train", overrides)

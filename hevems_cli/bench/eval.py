@@ -118,7 +118,7 @@ def _ort_decider(path, features, steps):
 
 
 def main(json_path: str | None = None, quick: bool = False, repeats: int | None = None) -> dict:
-    from hevems_cli import export as E
+    from hevems_cli import export
     from hevems_cli.configs.common import VehicleConfig
     from hevems_cli.configs.simulate import RuleControllerConfig
     from hevems_cli.controllers.rule import rule_policy
@@ -147,7 +147,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
                      "note": note})
 
     add("rule (baseline)", "-", rule)
-    onnx_ok = E.onnx_available()
+    onnx_ok = export.onnx_available()
     try:
         import onnxruntime  # noqa: F401
 
@@ -158,12 +158,12 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
         for net, policy in _policies().items():
             feats = list(policy.spec.features)
             add("policy eager (hev eval)", net, lambda k, soc, p=policy: p.engine_power_w(steps, k, soc))
-            mod = E.exported_module(policy)
+            mod = export.exported_module(policy)
             add("module eager", net, _module_decider(mod, feats, steps))
             d = Path(tmp) / net.split()[0]
-            E.export_policy(policy, d, source="bench", onnx=ort_ok)
-            add("TorchScript", net, _module_decider(E.load_torchscript(d / "policy.torchscript.pt"), feats, steps))
-            add("torch.export", net, _module_decider(E.load_export_program(d / "policy.pt2"), feats, steps))
+            export.export_policy(policy, d, source="bench", onnx=ort_ok)
+            add("TorchScript", net, _module_decider(export.load_torchscript(d / "policy.torchscript.pt"), feats, steps))
+            add("torch.export", net, _module_decider(export.load_export_program(d / "policy.pt2"), feats, steps))
             if ort_ok:
                 add("ONNX Runtime", net, _ort_decider(d / "policy.onnx", feats, steps))
     base = rows[0]["mean_us"]

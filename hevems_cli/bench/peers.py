@@ -4,7 +4,7 @@ Everything runs in this one command, on the training cycle UDDS, under the seed'
 (`experiment=paper`: lr 1e-3, discount 0.95, replay 2000, batch 64, state (v, a, SoC), reward
 seed Eq. 10 unshaped, action [0, P_max]):
 
-- ours: `agents.train.train` of ddpg, ddpg_expert and dql with `experiment=paper`;
+- ours: `agents.trainer.train` of ddpg, ddpg_expert and dql with `experiment=paper`;
 - SB3 (the optional extra `.[peers]`, never a runtime dependency): DDPG, TD3, SAC and DQN on our
   gymnasium `env.HevEnv` (one env, action u in [-1, 1] -> [0, P_max]; DQN over the same 24
   levels as our DQL), once with the seed's settings and once with each library default.
@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from hevems_cli.agents.data import TrainingData, build_training_data
-from hevems_cli.agents.train import train
+from hevems_cli.agents.trainer import train
 from hevems_cli.bench.harness import cell, machine, version
 from hevems_cli.configs import compose_typed
 from hevems_cli.dp import solve_cached
@@ -69,11 +69,11 @@ class Problem:
 
     def gym_env(self) -> HevEnv:
         c = self.cfg
-        return HevEnv(self.td.pt, self.td.data, self.spec, c.problem, c.env.reward_scale_g, c.env.dead_end_penalty_g,
+        return HevEnv(self.td.pt, self.td.training_set, self.spec, c.problem, c.env.reward_scale_g, c.env.dead_end_penalty_g,
                       action_low_w=0.0)
 
     def steps_per_episode(self) -> int:
-        return int(self.td.data.length[0])
+        return int(self.td.training_set.length[0])
 
 
 def _paper_cfg(agent: str, episodes: int, seed: int = 0, extra: tuple[str, ...] = ()):

@@ -178,7 +178,7 @@ def repeated(bench, repeats: int, keys: tuple[str, str], value: str, ratio: str,
 
 def _train(cfg, out: Path) -> dict:
     """The library's training run (no stage outputs); its learning curve kept under `out`."""
-    from hevems_cli.agents.train import train
+    from hevems_cli.agents.trainer import train
 
     result = train(cfg)
     atomic_write(out / "learning_curve.csv", lambda q: result.curve.to_csv(q, index=False))

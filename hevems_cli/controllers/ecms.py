@@ -31,7 +31,7 @@ from hevems_cli.configs.common import CycleConfig
 from hevems_cli.cycles import Cycle, load_cycle
 from hevems_cli.dp import fuel_vs_final_soc, tradeoff_slope
 from hevems_cli.errors import HevError
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import CycleSteps, prepare_steps
 from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
 from hevems_cli.paths import CONF_DIR
@@ -121,7 +121,7 @@ def ecms_policy(cfg, pt, steps: CycleSteps, problem):
     vbar, force, pd_, dt = steps.vbar_mps, steps.force_n, steps.p_demand_w, steps.dt_s
     # the price's feedback sees SoC plus the charge a stop from the step's end speed brings back
     kinetic_price = float(cfg.k_p) * float(cfg.kinetic_fraction) * kinetic_soc_per_m2ps2(pt) * steps.v1_mps ** 2
-    out = np.zeros(K.SPLIT_FIELDS)
+    out = np.zeros(powertrain.SPLIT_FIELDS)
 
     def policy(k: int, soc: float) -> float:
         lam = ecms_lambda(soc, lambda0, *args) - kinetic_price[k]

@@ -17,7 +17,7 @@ from numba import njit
 
 from hevems_cli.configs.dp import DPTerminal
 from hevems_cli.errors import HevError
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import FEASIBILITY_GRID_W, CycleSteps, step_table
 from hevems_cli.model.powertrain import Powertrain
 
@@ -190,11 +190,11 @@ def _static_ok(pt, vbar, force, pd_, pe_grid):
     n = vbar.shape[0]
     a = pe_grid.shape[0]
     ok = np.zeros((n, a), dtype=np.bool_)
-    out = np.zeros(K.SPLIT_FIELDS)
+    out = np.zeros(powertrain.SPLIT_FIELDS)
     for k in range(n):
         for j in range(a):
-            K.power_split(pt, vbar[k], force[k], pd_[k], pe_grid[j], out)
-            ok[k, j] = out[K.OK] > 0.5
+            powertrain.power_split(pt, vbar[k], force[k], pd_[k], pe_grid[j], out)
+            ok[k, j] = out[powertrain.OK] > 0.5
     return ok
 
 

@@ -19,7 +19,7 @@ from numba import njit
 from tqdm import tqdm
 
 from hevems_cli.dp.kernel import JKL, JKU, KL, KNOT_EPS, KU, SNAP, WINDOW_EPS, reach_interval
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 
 
 @njit(cache=True)
@@ -31,7 +31,7 @@ def transition_matrix(pt, pb_row, soc, dt, braking):
     ok = np.zeros((s, a), dtype=np.bool_)
     for i in range(s):
         for j in range(a):
-            nxt[i, j], ok[i, j] = K.battery_step(pt, pb_row[j], soc[i], dt, braking)
+            nxt[i, j], ok[i, j] = powertrain.battery_step(pt, pb_row[j], soc[i], dt, braking)
     return nxt, ok
 
 

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from hevems_cli.errors import HevError
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import PROJECTION_GRID_W, CycleSteps
 
 # observation features: name -> code used by the kernel
@@ -154,21 +154,21 @@ def observe_batch(codes, centre, scale, vbar, accel, pd, v1, start, length, cyc,
 def step_batch(pt, vbar, force, pd, dt, start, length, cyc, k, soc, active, request_w, grid_w, soc_ref, delta,
                reward_scale_g, dead_end_penalty_g, applied_w, fuel_g, cost_g, reward, done, dead_end):
     """One step of every active env, in place: k += 1, soc = SoC_{k+1}; fills the outputs."""
-    out = np.zeros(K.SPLIT_FIELDS)
+    out = np.zeros(powertrain.SPLIT_FIELDS)
     for b in range(cyc.shape[0]):
         if not active[b]:
             continue
         c = cyc[b]
         i = start[c] + k[b]
-        a = K.project_action(pt, vbar[i], force[i], pd[i], dt[i], request_w[b], soc[b], grid_w, out)
+        a = powertrain.project_action(pt, vbar[i], force[i], pd[i], dt[i], request_w[b], soc[b], grid_w, out)
         stuck = a < 0.0
         if stuck:
             a = 0.0
-        _, nxt, fuel = K.step_outcome(pt, vbar[i], force[i], pd[i], dt[i], a, soc[b], out)
-        cost = K.stage_cost(fuel, nxt, soc_ref, delta)
+        _, nxt, fuel = powertrain.step_outcome(pt, vbar[i], force[i], pd[i], dt[i], a, soc[b], out)
+        cost = powertrain.stage_cost(fuel, nxt, soc_ref, delta)
         if stuck:
             cost += dead_end_penalty_g
-        applied_w[b] = out[K.PE]
+        applied_w[b] = out[powertrain.PE]
         fuel_g[b] = fuel
         cost_g[b] = cost
         reward[b] = -cost / reward_scale_g

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from hevems_cli.configs.train import ActionKind
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import CycleSteps, evaluate_actions
 from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc
 from hevems_cli.model.powertrain import SPLIT_FIELDS
@@ -75,7 +75,7 @@ def _implied(pt, vbar, force, pd, dt, soc, target_w, levels, lam0, span, grid_w,
         m = 0  # the feasible grid powers of this step, in increasing order
         for g in range(n):
             pe = min(g * grid_w, pt.pe_max_w)
-            ok, nxt, f = K.step_outcome(pt, vbar[i], force[i], pd[i], dt[i], pe, soc[i], out)
+            ok, nxt, f = powertrain.step_outcome(pt, vbar[i], force[i], pd[i], dt[i], pe, soc[i], out)
             if ok:
                 pe_grid[m], fuel[m], dsoc[m] = pe, f, nxt - soc[i]
                 m += 1

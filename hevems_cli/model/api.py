@@ -17,7 +17,7 @@ from numba import njit
 from hevems_cli import metrics
 from hevems_cli.cycles import Cycle
 from hevems_cli.errors import InfeasibleCycleError
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.powertrain import Powertrain
 
 if TYPE_CHECKING:  # a DataFrame is built on request: `hev dp` runs without pandas (~0.3 s CPU)
@@ -58,16 +58,16 @@ def _demand_arrays(pt, v, t):
     force = np.empty(n)
     pd_ = np.empty(n)
     for k in range(n):
-        vbar[k], acc[k], force[k], pd_[k] = K.wheel_demand(pt, v[k], v[k + 1], t[k + 1] - t[k])
+        vbar[k], acc[k], force[k], pd_[k] = powertrain.wheel_demand(pt, v[k], v[k + 1], t[k + 1] - t[k])
     return vbar, acc, force, pd_
 
 
 @njit(cache=True)
 def _deliverable(pt, vbar, force, pd_, grid):
-    out = np.zeros(K.SPLIT_FIELDS)
+    out = np.zeros(powertrain.SPLIT_FIELDS)
     lam = np.ones(vbar.shape[0])
     for k in range(vbar.shape[0]):
-        lam[k] = K.deliverable_fraction(pt, vbar[k], force[k], pd_[k], grid, out)
+        lam[k] = powertrain.deliverable_fraction(pt, vbar[k], force[k], pd_[k], grid, out)
     return lam
 
 
@@ -100,14 +100,14 @@ def _step_table(pt, vbar, force, pd_, dt, pe_grid, soc_probe):
     pb = np.zeros((n, a))
     ok = np.zeros((n, a), dtype=np.bool_)
     dsoc = np.zeros((n, a))
-    out = np.zeros(K.SPLIT_FIELDS)
+    out = np.zeros(powertrain.SPLIT_FIELDS)
     for k in range(n):
         for j in range(a):
-            K.power_split(pt, vbar[k], force[k], pd_[k], pe_grid[j], out)
-            fuel[k, j] = out[K.FUEL_GPS] * dt[k]
-            pb[k, j] = out[K.PB]
-            ok[k, j] = out[K.OK] > 0.5
-            rate = K.soc_rate(pt, out[K.PB], soc_probe)
+            powertrain.power_split(pt, vbar[k], force[k], pd_[k], pe_grid[j], out)
+            fuel[k, j] = out[powertrain.FUEL_GPS] * dt[k]
+            pb[k, j] = out[powertrain.PB]
+            ok[k, j] = out[powertrain.OK] > 0.5
+            rate = powertrain.soc_rate(pt, out[powertrain.PB], soc_probe)
             if np.isnan(rate):
                 ok[k, j] = False
                 dsoc[k, j] = 0.0
@@ -141,30 +141,30 @@ def _evaluate_fixed(pt, vbar, force, pd_, dt, pe, soc0, soc_ref, delta, grid):
     """Open-loop actions with projection; rows follow TRAJECTORY_COLUMNS[3:] order (see rollout)."""
     n = vbar.shape[0]
     rec = np.zeros((n, 16))
-    out = np.zeros(K.SPLIT_FIELDS)
+    out = np.zeros(powertrain.SPLIT_FIELDS)
     soc = soc0
     for k in range(n):
-        a = K.project_action(pt, vbar[k], force[k], pd_[k], dt[k], pe[k], soc, grid, out)
+        a = powertrain.project_action(pt, vbar[k], force[k], pd_[k], dt[k], pe[k], soc, grid, out)
         feasible = a >= 0.0
         if not feasible:
             a = 0.0
-        _, nxt, fuel = K.step_outcome(pt, vbar[k], force[k], pd_[k], dt[k], a, soc, out)
-        rec[k, 0] = out[K.PE]
-        rec[k, 1] = out[K.WE]
-        rec[k, 2] = out[K.TE]
-        rec[k, 3] = out[K.W_MG1]
-        rec[k, 4] = out[K.T_MG1]
-        rec[k, 5] = out[K.W_MG2]
-        rec[k, 6] = out[K.T_MG2]
-        rec[k, 7] = out[K.P_MG1_EL]
-        rec[k, 8] = out[K.P_MG2_EL]
-        rec[k, 9] = out[K.PB]
-        rec[k, 10] = out[K.P_BRAKE]
+        _, nxt, fuel = powertrain.step_outcome(pt, vbar[k], force[k], pd_[k], dt[k], a, soc, out)
+        rec[k, 0] = out[powertrain.PE]
+        rec[k, 1] = out[powertrain.WE]
+        rec[k, 2] = out[powertrain.TE]
+        rec[k, 3] = out[powertrain.W_MG1]
+        rec[k, 4] = out[powertrain.T_MG1]
+        rec[k, 5] = out[powertrain.W_MG2]
+        rec[k, 6] = out[powertrain.T_MG2]
+        rec[k, 7] = out[powertrain.P_MG1_EL]
+        rec[k, 8] = out[powertrain.P_MG2_EL]
+        rec[k, 9] = out[powertrain.PB]
+        rec[k, 10] = out[powertrain.P_BRAKE]
         rec[k, 11] = soc
         rec[k, 12] = nxt
-        rec[k, 13] = out[K.FUEL_GPS]
+        rec[k, 13] = out[powertrain.FUEL_GPS]
         rec[k, 14] = fuel
-        rec[k, 15] = K.stage_cost(fuel, nxt, soc_ref, delta) if feasible else np.inf
+        rec[k, 15] = powertrain.stage_cost(fuel, nxt, soc_ref, delta) if feasible else np.inf
         soc = nxt
     return rec
 
@@ -208,7 +208,7 @@ def rollout(pt: Powertrain, steps: CycleSteps, policy, soc0: float, soc_ref: flo
     n = steps.n
     requested = np.zeros(n)
     rec = np.zeros((n, 16))
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     soc = float(soc0)
     for k in range(n):
         req = float(policy(k, soc))

@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.powertrain import engine_operating_point
 
 
@@ -48,7 +48,7 @@ def ecms_engine_power(pt, vbar, force, pd, dt, soc, lam, grid_step_w, hard_windo
     kept, kept_j = -1.0, math.inf  # best among candidates that respect the hard window
     for i in range(n):
         pe = min(i * grid_step_w, pt.pe_max_w)
-        ok, nxt, fuel = K.step_outcome(pt, vbar, force, pd, dt, pe, soc, out)
+        ok, nxt, fuel = powertrain.step_outcome(pt, vbar, force, pd, dt, pe, soc, out)
         if not ok:
             continue
         j = fuel - lam * (nxt - soc)

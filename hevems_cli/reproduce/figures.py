@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hevems_cli.evaluation import figures as F
+from hevems_cli.evaluation import figures as eval_figures
 from hevems_cli.plots import _save, plt
 
 
@@ -36,15 +36,15 @@ def trajectory_figures(rows: list[dict], cycle: str, fig_dir: Path, prefix: str,
         return []
     # the seed's figure numbers: Fig. 4/5 on UDDS (against DP), Fig. 9/10 on the unseen cycle
     seed_fig = "Fig. 4" if prefix.startswith("fig4") else "Fig. 9"
-    figs = [F.soc_figure(trajs, fig_dir / f"{prefix}_soc_{cycle}.png", f"{cycle}, seed {seeds[0] if seeds else '-'}",
+    figs = [eval_figures.soc_figure(trajs, fig_dir / f"{prefix}_soc_{cycle}.png", f"{cycle}, seed {seeds[0] if seeds else '-'}",
                          seed_fig)]
     for name in trajs:
         if name in ("dp", "rule", "ecms"):
             continue
-        figs.append(F.power_split_figure(name, trajs[name], trajs["dp"], fig_dir / f"{prefix}_power_split_{name}_{cycle}.png",
+        figs.append(eval_figures.power_split_figure(name, trajs[name], trajs["dp"], fig_dir / f"{prefix}_power_split_{name}_{cycle}.png",
                                          cycle, list(trajs)))
     if pt is not None:
-        figs.append(F.operating_points_figure(pt, trajs, fig_dir / f"{prefix}_operating_points_{cycle}.png", cycle))
+        figs.append(eval_figures.operating_points_figure(pt, trajs, fig_dir / f"{prefix}_operating_points_{cycle}.png", cycle))
     return figs
 
 
@@ -70,13 +70,13 @@ def reward_band_figure(train_runs: dict, path: Path) -> Path:
     budgets = list(groups) or ["-"]
     fig, axes = plt.subplots(1, len(budgets), figsize=(6.2 * len(budgets), 4.2), squeeze=False)
     for ax, b in zip(axes.flat, budgets, strict=True):
-        col = F.colours(groups.get(b, {}))
+        col = eval_figures.colours(groups.get(b, {}))
         for agent, curves in groups.get(b, {}).items():
             n = min(len(c[1]) for c in curves)
             ys = np.array([c[1][:n] for c in curves])
             ep = curves[0][0][:n]
             w = max(1, n // 20)
-            smooth = np.array([F.moving_average(y, w) for y in ys])
+            smooth = np.array([eval_figures.moving_average(y, w) for y in ys])
             ax.plot(ep, smooth.mean(0), color=col[agent], lw=1.6, label=f"{agent} ({len(curves)} seed(s))")
             if len(curves) > 1:
                 ax.fill_between(ep, smooth.min(0), smooth.max(0), color=col[agent], alpha=0.2)

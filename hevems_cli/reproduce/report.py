@@ -12,7 +12,7 @@ from pathlib import Path
 
 from hevems_cli.io import atomic_write, write_json_atomic
 from hevems_cli.reproduce import figures as RF
-from hevems_cli.reproduce import plan as P
+from hevems_cli.reproduce import plan as reproduce_plan
 from hevems_cli.reproduce.collect import collect
 
 # seed Table 3 ("Equivalent Fuel Consumption for Different DRL Methods", on the real-world cycle;
@@ -187,11 +187,11 @@ def readings(res: dict) -> list[str]:
 
 
 def _provenance(cfg, out: Path, wall_s: float, walls: dict, steps=()) -> dict:
-    commit = P.head_commit()
+    commit = reproduce_plan.head_commit()
     from hevems_cli.bench import cpu_name  # lazy: torch
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return {"profile": str(cfg.name), "commit": commit, "job_commits": P.job_commits(list(steps)),
+    return {"profile": str(cfg.name), "commit": commit, "job_commits": reproduce_plan.job_commits(list(steps)),
             "machine": cpu_name(), "load_at_report": load,
             "python": platform.python_version(), "date": time.strftime("%Y-%m-%d %H:%M %Z"),
             "wall_s_this_invocation": wall_s, "out": str(out)}

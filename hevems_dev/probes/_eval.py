@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hevems_cli.evaluation import baselines as B
+from hevems_cli.evaluation import baselines
 
 
 def cycle_args(cycle: str) -> list[str]:
@@ -18,7 +18,7 @@ def cycle_args(cycle: str) -> list[str]:
 
 def register(name: str, factory, colour: str = "tab:green") -> None:
     """`factory(case) -> policy(k, soc) -> W` as the `hev eval` method NAME (this process only)."""
-    B.BASELINES[name] = B.Baseline(name, colour, B.policy_baseline(factory))
+    baselines.BASELINES[name] = baselines.Baseline(name, colour, baselines.policy_baseline(factory))
 
 
 def eval_cycles(cycles: list[str], out: Path) -> None:

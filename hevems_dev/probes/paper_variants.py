@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from hevems_cli.bench import convergence as C
+from hevems_cli.bench import convergence
 
 
 def run(variants: dict, seeds: int, episodes: int, workers: int, journal: Path, cycle: list[str] | None = None) -> str:
@@ -22,14 +22,14 @@ def run(variants: dict, seeds: int, episodes: int, workers: int, journal: Path, 
     choosing the training cycle (default: CYCLE=NAME, else the bench's)."""
     os.environ["HEV_NO_PROGRESS"] = "1"
     if cycle is None:
-        cycle = [f"cycle={os.environ['CYCLE']}"] if os.environ.get("CYCLE") else C.cycle_overrides(False, Path("."))
-    jobs = [(agent, name, seed, [*C.job_overrides(agent, "paper", seed, episodes, cycle), *extra])
+        cycle = [f"cycle={os.environ['CYCLE']}"] if os.environ.get("CYCLE") else convergence.cycle_overrides(False, Path("."))
+    jobs = [(agent, name, seed, [*convergence.job_overrides(agent, "paper", seed, episodes, cycle), *extra])
             for name, (agent, extra) in variants.items() for seed in range(seeds)]
-    C.warm_dp(jobs)
+    convergence.warm_dp(jobs)
     journal.unlink(missing_ok=True)
-    runs = C.run_jobs(jobs, workers, journal)
+    runs = convergence.run_jobs(jobs, workers, journal)
     head = f"experiment=paper, {' '.join(cycle)}, {episodes} episodes, seeds 0..{seeds - 1}\n"
-    return head + C.table(C.summary_rows(runs)).replace("| signal |", "| variant |")
+    return head + convergence.table(convergence.summary_rows(runs)).replace("| signal |", "| variant |")
 
 
 def parse(spec: str) -> tuple[str, tuple[str, list[str]]]:

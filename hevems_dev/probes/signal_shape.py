@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
 from hevems_cli.paths import CONF_DIR
 from hevems_dev.probes._eval import eval_cycles, register
@@ -45,7 +45,7 @@ def shaped_policy(expr: str):
     def factory(case):
         pt, st, ref = case.pt, case.steps, case.cfg.problem.soc_ref
         ke = kinetic_soc_per_m2ps2(pt) * st.v1_mps ** 2
-        l0, out = engine_g_per_soc(pt), np.zeros(K.SPLIT_FIELDS)
+        l0, out = engine_g_per_soc(pt), np.zeros(powertrain.SPLIT_FIELDS)
         state = {"I": 0.0, "t": 0.0}
 
         def policy(k: int, soc: float) -> float:

@@ -42,7 +42,7 @@ __all__ = ["TrainResult", "TrainingDivergedError", "new_session", "train"]
 class TrainResult:
     agent: Agent
     spec: ObsSpec
-    data: TrainingData
+    training_data: TrainingData
     curve: pd.DataFrame  # one row per episode (docs/train.md, "Outputs")
     trajectories: dict[str, pd.DataFrame]  # the deployed policy on each training cycle
     summary: dict
@@ -50,7 +50,7 @@ class TrainResult:
 
 
 def _env(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, num_envs: int):
-    core = VecEnv(td.pt, td.data, spec, cfg.problem, num_envs, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g)
+    core = VecEnv(td.pt, td.training_set, spec, cfg.problem, num_envs, cfg.env.reward_scale_g, cfg.env.dead_end_penalty_g)
     return shape(wrap_action(core, cfg.env, td.pt), cfg.env, td.pt, td.refs, cfg.agent.gamma, cfg.problem.soc_ref)
 
 
@@ -60,7 +60,7 @@ def expert_actions(cfg: TrainConfig, td: TrainingData) -> np.ndarray | None:
     meta = action_meta(cfg.env, td.pt)
     if td.expert_w is None or meta is None:
         return td.expert_w
-    d = td.data
+    d = td.training_set
     return d.per_step([implied_actions(td.pt, st, td.expert_w[s:s + n], cfg.problem, meta)
                        for st, s, n in zip(d.steps, d.start, d.length, strict=True)])
 
@@ -70,8 +70,8 @@ def expert_episodes(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, agent: TD
     """One episode per training cycle that executes the expert's actions, with the training signal."""
     env = _env(cfg, td, spec, 1)
     episodes = []
-    for c in range(td.data.n_cycles):
-        expert_c = expert[td.data.start[c]:td.data.start[c] + td.data.length[c]]
+    for c in range(td.training_set.n_cycles):
+        expert_c = expert[td.training_set.start[c]:td.training_set.start[c] + td.training_set.length[c]]
         episodes.append(play_open_loop(env, c, agent.amap.expert_action(expert_c)))
     return episodes
 
