@@ -185,7 +185,7 @@ def _output(policy) -> dict:
     return {"name": "equivalence_action", "shape": ["batch"], "unit": "1",
             "meaning": "a in [-1, 1]: lambda = lambda0_g_per_soc * (1 + span * a) g of fuel per unit SoC; the engine "
                        "power is the grid power (grid_step_w) minimising fuel_g - lambda * dSoC among those feasible "
-                       "at the actual SoC (hevems_cli.model.equivalence.ecms_engine_power): the vehicle model is "
+                       "at the actual SoC (hevems_cli.model.equivalence_factor.ecms_engine_power): the vehicle model is "
                        "needed at run time and is not in this graph",
             "lambda0_g_per_soc": a["lambda0_g_per_soc"], "span": a["span"], "grid_step_w": a["grid_step_w"]}
 

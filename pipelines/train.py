@@ -21,7 +21,7 @@ from hevems_cli.agents.data import TrainingData
 from hevems_cli.agents.loop import Callback, Session
 from hevems_cli.agents.policy import save_policy
 from hevems_cli.configs.train import TrainConfig
-from hevems_cli.env.equivalence import action_meta
+from hevems_cli.env.factor_action import action_meta
 from hevems_cli.errors import StageInterrupted
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.plots import _save, plot_soc, plt

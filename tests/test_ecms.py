@@ -33,7 +33,7 @@ from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
-from hevems_cli.model.equivalence import kinetic_soc_per_m2ps2
+from hevems_cli.model.equivalence_factor import kinetic_soc_per_m2ps2
 
 PIN_TOL = 2e-4
 # docs/dp.md "Grid refinement": the default DP grid's cost is within 0.1 % of the finest grid's,

@@ -1,4 +1,4 @@
-"""The equivalence-factor action (`env.action=equivalence`, hevems_cli.env.equivalence).
+"""The equivalence-factor action (`env.action=equivalence`, hevems_cli.env.factor_action).
 
 Checked against independent references: a constant action is constant-lambda ECMS
 (`controller=ecms` with k_p = 0, no window), run through `model.api.rollout`; the engine power is
@@ -23,7 +23,7 @@ from hevems_cli.controllers.ecms import ecms_policy
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp import solve
 from hevems_cli.env.core import TrainingSet, VecEnv, obs_spec
-from hevems_cli.env.equivalence import (
+from hevems_cli.env.factor_action import (
     action_meta,
     engine_power_of_action,
     engine_power_w,

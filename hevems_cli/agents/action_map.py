@@ -1,7 +1,7 @@
 """The actor's unit action u in [-1, 1] <-> the env's action (`ActionMap`).
 
 Under `env.action=power` the env's action is the requested engine power (W); under
-`env.action=equivalence` it is the equivalence action a in [-1, 1] (`hevems_cli.env.equivalence`)
+`env.action=equivalence` it is the equivalence action a in [-1, 1] (`hevems_cli.env.factor_action`)
 and the map is the identity (bounds -1, 1, no off band). The bounds' names here are unit-free;
 the policy format (`meta()`, the actor's buffers) keeps its `_w` keys.
 """

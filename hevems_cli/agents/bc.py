@@ -4,7 +4,7 @@ engine power, or the equivalence action under `env.action=equivalence`) and regr
 action for the state: |pi(s) - u_expert|^2, nothing else (no critic, no reward).
 
 Plain BC, not DAgger: in training every env executes the expert's action (DP's power, or under
-equivalence actions the implied action of `env.equivalence.implied_actions`), so the states are
+equivalence actions the implied action of `env.factor_action.implied_actions`), so the states are
 the expert's own (from SoC_0 + the episode's spread); the replay keeps (state, expert action).
 The deployed policy is the actor alone, as for DDPG: `hev eval` and `hev export` treat it the same.
 """

@@ -31,7 +31,7 @@ class DQL:
     def __init__(self, cfg: DQLConfig, obs_dim: int, pe_max_w: float, num_envs: int, equivalence: bool = False):
         self.cfg = cfg
         self.equivalence = bool(equivalence)
-        # the env's action of each level: equivalence actions a (hevems_cli.env.equivalence) or engine powers (W)
+        # the env's action of each level: equivalence actions a (hevems_cli.env.factor_action) or engine powers (W)
         if self.equivalence:
             self.levels = np.linspace(-1.0, 1.0, cfg.n_actions)
         elif cfg.p_on_min_w > 0.0:

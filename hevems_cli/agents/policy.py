@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from hevems_cli.env.core import ObsSpec, TrainingSet, observe_batch
-from hevems_cli.env.equivalence import engine_power_w as engine_power_of_equivalence
+from hevems_cli.env.factor_action import engine_power_w as engine_power_of_equivalence
 from hevems_cli.errors import HevError
 from hevems_cli.io import atomic_write, write_json_atomic
 from hevems_cli.model.powertrain import new_split_buffer
@@ -37,7 +37,7 @@ def _exported(agent) -> tuple[torch.nn.Module, dict]:
 
 def save_policy(policy_dir: Path, agent, agent_name: str, hidden: list[int], spec: ObsSpec, config: dict,
                 action: dict | None = None) -> Path:
-    """`action`: `env.equivalence.action_meta` (None: the network's output is the engine power)."""
+    """`action`: `env.factor_action.action_meta` (None: the network's output is the engine power)."""
     policy_dir = Path(policy_dir)
     net, net_meta = _exported(agent)
     atomic_write(policy_dir / "actor.pt", lambda p: torch.save(net.state_dict(), p))
@@ -62,7 +62,7 @@ class Policy:
         self._codes = self.spec.codes
         self._cache: tuple[int, TrainingSet] | None = None
         self._obs = np.zeros((1, self.spec.dim))
-        self.action = meta.get("action")  # env.equivalence.action_meta, or None (power actions)
+        self.action = meta.get("action")  # env.factor_action.action_meta, or None (power actions)
         self._split = new_split_buffer()
         if self.kind == "actor":
             from hevems_cli.agents.action_map import ActionMap
@@ -81,7 +81,7 @@ class Policy:
 
     @property
     def equivalence(self) -> bool:
-        """Whether the network's output is an equivalence action (hevems_cli.env.equivalence)."""
+        """Whether the network's output is an equivalence action (hevems_cli.env.factor_action)."""
         return self.action is not None
 
     def observation(self, steps, k: int, soc: float) -> np.ndarray:

@@ -19,7 +19,7 @@ AGENTS: dict[AgentName, type] = {AgentName.ddpg: TD3, AgentName.ddpg_expert: TD3
 
 def make_agent(agent_cfg: AgentConfig, obs_dim: int, pe_max_w: float, num_envs: int,
                equivalence: bool = False) -> Agent:
-    """The agent; `equivalence`: its action is the env's equivalence action (hevems_cli.env.equivalence)."""
+    """The agent; `equivalence`: its action is the env's equivalence action (hevems_cli.env.factor_action)."""
     name = AgentName(agent_cfg.name)
     if not isinstance(agent_cfg, AGENT_SCHEMAS[name]):
         raise HevError(f"agent.name: '{name.value}' needs a {AGENT_SCHEMAS[name].__name__}, "

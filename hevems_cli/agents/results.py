@@ -9,7 +9,7 @@ import numpy as np
 from hevems_cli.agents.data import TrainingData
 from hevems_cli.agents.policy import Policy
 from hevems_cli.env.core import VecEnv
-from hevems_cli.env.equivalence import wrap_action
+from hevems_cli.env.factor_action import wrap_action
 from hevems_cli.model.api import rollout, trajectory_figures
 
 

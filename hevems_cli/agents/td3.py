@@ -47,7 +47,7 @@ class TD3:
 
     def __init__(self, cfg: DDPGConfig, obs_dim: int, pe_max_w: float, num_envs: int, equivalence: bool = False):
         self.cfg = cfg
-        # equivalence: the env's action is the equivalence action a in [-1, 1] (hevems_cli.env.equivalence),
+        # equivalence: the env's action is the equivalence action a in [-1, 1] (hevems_cli.env.factor_action),
         # always executed as asked (the action map is then the identity, no off band)
         self.equivalence = bool(equivalence)
         self.amap = a = ActionMap.for_agent(cfg, pe_max_w, equivalence)

@@ -31,7 +31,7 @@ from hevems_cli.agents.results import policy_rollouts, summarise
 from hevems_cli.agents.td3 import TD3
 from hevems_cli.configs.train import Deploy, TrainConfig
 from hevems_cli.env.core import ObsSpec, VecEnv, obs_spec, play_open_loop
-from hevems_cli.env.equivalence import action_meta, implied_actions, wrap_action
+from hevems_cli.env.factor_action import action_meta, implied_actions, wrap_action
 from hevems_cli.env.shaping import shape
 from hevems_cli.errors import HevError
 
@@ -56,7 +56,7 @@ def _env(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, num_envs: int):
 
 def expert_actions(cfg: TrainConfig, td: TrainingData) -> np.ndarray | None:
     """The expert's actions per step in the agent's action units: its engine powers, or for
-    equivalence actions the actions closest to them (`env.equivalence.implied_actions`)."""
+    equivalence actions the actions closest to them (`env.factor_action.implied_actions`)."""
     meta = action_meta(cfg.env, td.pt)
     if td.expert_w is None or meta is None:
         return td.expert_w

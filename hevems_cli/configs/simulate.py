@@ -44,7 +44,7 @@ class EcmsConfig:
     """Adaptive ECMS (docs/controllers.md): per step the grid engine power minimising
     fuel_g - lambda * dSoC, lambda = lambda_0 + k_p * (SoC_ref - SoC) + the window term."""
 
-    # lambda_0 (g per unit SoC): vehicle (engine's best efficiency, model.equivalence), dp (DP's
+    # lambda_0 (g per unit SoC): vehicle (engine's best efficiency, model.equivalence_factor), dp (DP's
     # fuel-final-SoC slope on lambda0_cycle, final SoC pinned at SoC_0 + lambda0_dp_offsets) or value
     lambda0_source: str = "vehicle"
     lambda0_g_per_soc: float | None = None

@@ -62,7 +62,7 @@ class Shaping(StrEnum):
 
 
 class ActionKind(StrEnum):
-    """What the agent's action is (hevems_cli.env.equivalence): the engine power itself (the seed's),
+    """What the agent's action is (hevems_cli.env.factor_action): the engine power itself (the seed's),
     or the equivalence factor, the price of charge from which the model picks the engine power."""
 
     power = "power"

@@ -11,7 +11,7 @@ controller and DP use), with the adaptive equivalence factor (g per unit SoC)
     lambda = lambda_0 + k_p * (SoC_ref - SoC - kinetic_fraction * m v^2 / (2 Q V_oc))
              + k_window * (max(soc_low - SoC, 0) - max(SoC - soc_high, 0)).
 
-lambda_0 comes from vehicle data (`model.equivalence.engine_g_per_soc`), from DP's fuel-final-SoC
+lambda_0 comes from vehicle data (`model.equivalence_factor.engine_g_per_soc`), from DP's fuel-final-SoC
 slope on a named cycle, or is given. `kinetic_fraction` > 0 (default 0, the textbook A-ECMS) counts
 the charge a stop from the speed at the end of the step would bring back as already stored, so the
 controller holds the battery lower at speed and has room for the regeneration to come (a
@@ -33,7 +33,7 @@ from hevems_cli.dp import fuel_vs_final_soc, tradeoff_slope
 from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain
 from hevems_cli.model.api import CycleSteps, prepare_steps
-from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
+from hevems_cli.model.equivalence_factor import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
 from hevems_cli.paths import CONF_DIR
 
 __all__ = ["ecms_engine_power", "ecms_lambda", "ecms_policy", "resolve_lambda0"]

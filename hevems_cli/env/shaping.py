@@ -15,7 +15,7 @@ the wrapped env's. With lambda the fuel value of one unit of SoC (g, over `rewar
 - none: the env itself (no wrapper).
 
 lambda per training cycle = `env.shaping_scale` * one of: `engine` (the vehicle's
-`model.equivalence.engine_g_per_soc`), `dp` (slope of DP's fuel-final-SoC curve of the cycle),
+`model.equivalence_factor.engine_g_per_soc`), `dp` (slope of DP's fuel-final-SoC curve of the cycle),
 `equivalence` (the constant factor of `hevems_cli.metrics`).
 """
 
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from hevems_cli.configs.train import EnvConfig, Shaping, ShapingValue
-from hevems_cli.model.equivalence import engine_g_per_soc
+from hevems_cli.model.equivalence_factor import engine_g_per_soc
 
 
 def shaping_g_per_soc(env_cfg: EnvConfig, pt, refs) -> np.ndarray:

@@ -16,7 +16,7 @@ from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.controllers.ecms import named_cycle
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
-from hevems_cli.model.equivalence import kinetic_soc_per_m2ps2
+from hevems_cli.model.equivalence_factor import kinetic_soc_per_m2ps2
 
 
 def braking_runs(brake):

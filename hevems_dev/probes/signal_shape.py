@@ -9,7 +9,7 @@ controller knows at the step: `soc`, `ref` (SoC_ref), `v` (speed at the step's e
 SoC its kinetic energy is worth, m v^2 / (2 Q V_oc)), `t` (s since the trip's start), `I` (the
 integral of max(SoC_ref - SoC, 0) dt so far, s), and `L0` (362.9 g, the vehicle's lambda_0); e.g.
 `lin=L0+2000*(ref+0.0075-soc)` is the agents' default signal. The policy is the ECMS argmin of
-fuel - lambda dSoC over a 250 W grid (`model.equivalence.ecms_engine_power`, the kernel every
+fuel - lambda dSoC over a 250 W grid (`model.equivalence_factor.ecms_engine_power`, the kernel every
 controller uses): what an agent trained with gamma = 0 on that signal has as its step optimum. The
 variants are registered as extra `hev eval` methods in this process (tracking off; runs under
 /tmp/signal_shape_probe/, each run replacing the last). `--score` then prints, for the last run's
@@ -30,7 +30,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from hevems_cli.model import powertrain
-from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
+from hevems_cli.model.equivalence_factor import ecms_engine_power, engine_g_per_soc, kinetic_soc_per_m2ps2
 from hevems_cli.paths import CONF_DIR
 from hevems_dev.probes._eval import eval_cycles, register
 

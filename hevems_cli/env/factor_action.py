@@ -3,10 +3,10 @@ the model picks the engine power.
 
 The agent's action a in [-1, 1] sets the equivalence factor (g of fuel per unit SoC)
 
-    lambda(a) = lambda_0 (1 + span a),   lambda_0 = `model.equivalence.engine_g_per_soc` (vehicle data),
+    lambda(a) = lambda_0 (1 + span a),   lambda_0 = `model.equivalence_factor.engine_g_per_soc` (vehicle data),
 
 and the engine power of the step is the grid power minimising fuel_g - lambda dSoC among those
-feasible at the actual SoC (`model.equivalence.ecms_engine_power`, the kernel of
+feasible at the actual SoC (`model.equivalence_factor.ecms_engine_power`, the kernel of
 `controller=ecms`). Why (docs/train.md, "The action"): with the default signal the step optimum
 is the adaptive-ECMS argmin, a discontinuous function of the state (engine off against the
 efficient powers); an actor network over engine power smooths it and loses 1-2 % of fuel to it
@@ -30,7 +30,7 @@ from numba import njit
 from hevems_cli.configs.train import ActionKind
 from hevems_cli.model import powertrain
 from hevems_cli.model.api import CycleSteps, evaluate_actions
-from hevems_cli.model.equivalence import ecms_engine_power, engine_g_per_soc
+from hevems_cli.model.equivalence_factor import ecms_engine_power, engine_g_per_soc
 from hevems_cli.model.powertrain import SPLIT_FIELDS
 
 ACTION_KIND = "equivalence"
