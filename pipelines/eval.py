@@ -30,9 +30,10 @@ from hevems_cli.tracking import StageRun, client, tracking_uri
 
 
 def _read_client(cfg: EvalConfig, run: StageRun):
-    """A client on the store the train runs live in (even with this run's tracking disabled);
-    None when that store does not exist (a SQLite file never created: nothing to read)."""
-    if run.active:
+    """A client on the store the train runs live in (even with this run's tracking disabled, or
+    tracked by a `JournalRun`, which has no client: `tracking.mode=background`); None when that
+    store does not exist (a SQLite file never created: nothing to read)."""
+    if run.client is not None:
         return run.client
     uri = tracking_uri(cfg.tracking.uri)
     if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).exists():

@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import importlib
-import json
 import logging
 import os
 import signal
@@ -25,15 +24,10 @@ from pathlib import Path
 
 import hydra
 from hydra import compose, initialize_config_dir, version
-from hydra._internal.callbacks import Callbacks
-from hydra._internal.hydra import Hydra
-from hydra._internal.utils import create_config_search_path, run_and_report
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.utils import run_job
-from hydra.experimental.callback import Callback
-from hydra.types import HydraContext, RunMode
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from hevems_cli import interrupts, tracking
@@ -41,9 +35,11 @@ from hevems_cli.configs import register_configs
 from hevems_cli.errors import HevError, StageInterrupted
 from hevems_cli.io import write_json_atomic
 from hevems_cli.paths import CONF_DIR
+from hevems_cli.tracking import liveness
+from hevems_cli.tracking.sweep import JOB_STATUS, SweepOutcome  # conf/hydra/default.yaml names it here
+from pipelines import hydra_internals
 
 log = logging.getLogger("hev")
-JOB_STATUS = "job_status.json"  # written by every multirun job: what SweepOutcome counts
 EXIT_BAD_INPUT = 2
 EXIT_SWEEP_FAILED = 1
 CHILD_GRACE_S = 60.0  # how long job processes get to checkpoint after a forwarded SIGTERM
@@ -147,30 +143,6 @@ class StageTask:
         marked = "; MLflow run marked KILLED" if tracked else ""
         print(f"hev {self.stage}: {exc}{marked}; outputs so far in {out_dir}", file=sys.stderr)
         sys.exit(exc.exit_code)
-
-
-class SweepOutcome(Callback):
-    """Counts the jobs of a multirun that did not finish; `run_hydra` turns a count > 0 into exit 1."""
-
-    failed: tuple[int, int] | None = None  # (failed, total) of the last multirun in this process
-
-    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
-        sweep_dir = Path(config.hydra.sweep.dir)
-        jobs = sorted(p.parent for p in sweep_dir.rglob(".hydra") if p.is_dir())
-        failed = [d for d in jobs if _job_status(d) != "FINISHED"]
-        SweepOutcome.failed = (len(failed), len(jobs))
-        if failed:
-            shown = ", ".join(str(d) for d in failed[:3]) + (" ..." if len(failed) > 3 else "")
-            print(f"hev sweep: {len(failed)} of {len(jobs)} jobs failed ({shown})", file=sys.stderr)
-        else:
-            print(f"hev sweep: {len(jobs)} of {len(jobs)} jobs finished in {sweep_dir}")
-
-
-def _job_status(job_dir: Path) -> str | None:
-    try:
-        return json.loads((job_dir / JOB_STATUS).read_text()).get("status")
-    except (OSError, ValueError):
-        return None
 
 
 def _one_line(exc: BaseException) -> str:
@@ -339,68 +311,35 @@ def run_hydra(stage: str, args: list[str]) -> None:
 
 def run_single(stage: str, overrides: list[str]) -> bool:
     """One job, the config composed ONCE (what `Hydra.run` does, without `@hydra.main`'s run-mode
-    probe and our separate check composition: each costs ~0.1 s of a 1.5 s `hev dp`). False, with
-    nothing run, when an override sets `hydra.mode`: the caller then goes through `@hydra.main`."""
+    probe and our separate check composition: each costs ~0.1 s of a 1.5 s `hev dp`), through
+    Hydra's private API (`pipelines.hydra_internals`). False, with nothing run, when an override
+    sets `hydra.mode`: the caller then goes through `@hydra.main`."""
     if any(o.lstrip("+~").startswith("hydra.mode") for o in overrides):
         return False
     register_configs((stage,))  # this stage's schema only: the others cost ~0.1 s and are not used
     version.setbase("1.3")
-    app = Hydra.create_main_hydra2(task_name=stage, config_search_path=create_config_search_path(str(CONF_DIR)))
+    app = hydra_internals.create_app(stage, str(CONF_DIR))
     try:
         # hydra.mode=RUN: what `@hydra.main` adds to a single run's overrides (.hydra/overrides.yaml)
-        cfg, typed = _checked(stage, lambda: app.compose_config(stage, [*overrides, "hydra.mode=RUN"],
-                                                                run_mode=RunMode.RUN, with_log_configuration=True),
-                              False)
+        cfg, typed = _checked(stage, lambda: hydra_internals.compose_run_config(app, stage,
+                                                                                [*overrides, "hydra.mode=RUN"]), False)
         check_tracking(stage, typed)
         sys.argv = [f"hev {stage}", *overrides]
-        run_and_report(lambda: _run_job(app, cfg, StageTask(stage, typed)))
+        hydra_internals.run_and_report(lambda: hydra_internals.run_job(app, cfg, StageTask(stage, typed), stage))
         return True
     finally:
         GlobalHydra.instance().clear()
 
 
-def _run_job(app: Hydra, cfg: DictConfig, task: StageTask):
-    """`Hydra.run` after its composition: the run callbacks around `run_job`."""
-    callbacks = Callbacks(cfg)
-    callbacks.on_run_start(config=cfg, config_name=task.stage)
-    ret = run_job(hydra_context=HydraContext(config_loader=app.config_loader, callbacks=callbacks),
-                  task_function=task, config=cfg, job_dir_key="hydra.run.dir", job_subdir_key=None,
-                  configure_logging=True)
-    callbacks.on_run_end(config=cfg, config_name=task.stage, job_return=ret)
-    return ret.return_value  # raises the job's exception, as Hydra.run does
-
-
-def _child_pids() -> list[int]:
-    """The direct children of this process (Linux /proc): a process launcher's job processes."""
-    me, found = os.getpid(), []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == me:
-                found.append(int(stat.parent.name))
-        except (OSError, ValueError, IndexError):
-            continue
-    return found
-
-
 def _forward(signum: int, wait_s: float = CHILD_GRACE_S) -> None:
     """Pass a signal on to the job processes and give them time to checkpoint and close their runs."""
-    children = _child_pids()
+    children = liveness.child_pids()
     for pid in children:
         try:
             os.kill(pid, signum)
         except ProcessLookupError:
             pass
-    deadline = time.monotonic() + wait_s
-    while children and time.monotonic() < deadline:
-        children = [p for p in children if Path(f"/proc/{p}").exists() and _alive(p)]
-        time.sleep(0.2)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
+    liveness.wait_exited(children, wait_s)
 
 
 def _run_sweep(stage: str, main) -> None:

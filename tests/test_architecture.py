@@ -3,7 +3,8 @@
 hevems_cli/cli.py -> pipelines/ (the stage layer) -> the library in hevems_cli/ -> core.
 - no library module imports `pipelines` (any import form, `importlib` strings included);
 - no import cycle among the project's modules (top-level imports);
-- `MlflowClient(...)` is constructed in hevems_cli/tracking.py only;
+- `MlflowClient(...)` is constructed in hevems_cli/tracking/store.py only;
+- `hydra._internal` is used by pipelines/hydra_internals.py only (tests and tools too);
 - no function is longer than 80 lines, except numba kernels (`@njit` / `@jit`).
 Each test lists every offending file, so that one run shows all that is left to fix.
 """
@@ -18,7 +19,9 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 PACKAGES = ("hevems_cli", "pipelines")
 CLI = "hevems_cli.cli"  # the top layer: the one library-side module allowed to import pipelines
-TRACKING = "hevems_cli.tracking"
+TRACKING = "hevems_cli.tracking.store"
+HYDRA_INTERNALS = "pipelines.hydra_internals"
+HYDRA_PRIVATE = "hydra._internal"
 MAX_FUNCTION_LINES = 80
 NUMBA_DECORATORS = {"njit", "jit", "vectorize", "guvectorize", "stencil"}
 
@@ -179,8 +182,56 @@ def test_mlflow_client_is_made_in_tracking_only():
                  for module, (path, tree) in SOURCES.items() if module != TRACKING
                  for node in ast.walk(tree)
                  if isinstance(node, ast.Call) and _call_name(node) == "MlflowClient"]
-    assert not offenders, "MlflowClient(...) outside hevems_cli/tracking.py (use tracking.client()):\n" + \
+    assert not offenders, "MlflowClient(...) outside hevems_cli/tracking/store.py (use tracking.client()):\n" + \
         "\n".join(offenders)
+
+
+def hydra_private_uses(module: str, tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, text) of every import of `hydra._internal` (any form) in `tree`, and of every string
+    naming it (an `importlib` path held in a variable)."""
+    names = [(line, name) for line, name in imported_names(module, tree)
+             if name == HYDRA_PRIVATE or name.startswith(HYDRA_PRIVATE + ".")]
+    strings = [(node.lineno, node.value) for node in ast.walk(tree)
+               if isinstance(node, ast.Constant) and isinstance(node.value, str)
+               and node.value.startswith(HYDRA_PRIVATE)]
+    return names + strings
+
+
+# this file names the rule's strings; the test of hydra_internals breaks Hydra on purpose
+HYDRA_RULE_EXEMPT = {"test_architecture.py", "test_hydra_internals.py"}
+
+
+def _scripts() -> dict[str, tuple[Path, ast.Module]]:
+    """The project's modules and its tests and tools, parsed."""
+    out = dict(SOURCES)
+    for folder in ("tests", "tools"):
+        for path in sorted((REPO / folder).rglob("*.py")):
+            if path.name not in HYDRA_RULE_EXEMPT:
+                out[f"{folder}:{path.relative_to(REPO)}"] = (path, ast.parse(path.read_text(), filename=str(path)))
+    return out
+
+
+def test_hydra_internals_is_the_only_user_of_hydras_private_api():
+    scripts = _scripts()
+    uses = {module: hydra_private_uses(module, tree) for module, (_, tree) in scripts.items()}
+    assert uses[HYDRA_INTERNALS], "the scan finds nothing in pipelines/hydra_internals.py: it sees nothing"
+    offenders = [f"{path.relative_to(REPO)}:{line} {text}" for m, (path, _) in scripts.items()
+                 if m != HYDRA_INTERNALS for line, text in uses[m]]
+    assert not offenders, f"{HYDRA_PRIVATE} outside pipelines/hydra_internals.py (add what you need there):\n" + \
+        "\n".join(offenders)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("from hydra._internal.hydra import Hydra", True),
+    ("import hydra._internal.utils as u", True),
+    ("from hydra._internal import callbacks", True),
+    ("import importlib\nimportlib.import_module('hydra._internal.utils')", True),
+    ("M = 'hydra._internal.hydra'", True),
+    ("from hydra.core.utils import run_job", False),
+    ("import hydra", False),
+])
+def test_the_hydra_scan_sees_every_use(text, expected):
+    assert bool(hydra_private_uses("pipelines.x", ast.parse(text))) is expected
 
 
 def _is_numba_kernel(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:

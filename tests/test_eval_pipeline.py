@@ -235,6 +235,31 @@ def test_eval_stage_end_to_end(workdir, short_csv):
     assert bad.exit_code == 2 and "hev report: error: eval_dir" in bad.output
 
 
+def test_eval_tracked_in_the_background_finds_the_stores_train_runs(workdir, short_csv):
+    """`tracking.mode=background`: the stage logs into a JournalRun, which has no MLflow client of
+    its own; eval still reads the store's train runs (it used to take the run's client, None, and
+    evaluate the baselines only), and the recorder links the policy's train run upstream."""
+    from hevems_cli import tracking
+
+    pol = _policy_dir(workdir / "train_run")
+    mc = tracking.client()
+    train = mc.create_run(tracking.experiment_id(mc, "hev-train"),
+                          tags={"hev.stage": "train", "hev.agent": "ddpg", "hev.output_dir": str(pol)})
+    mc.set_terminated(train.info.run_id, "FINISHED")
+    out = workdir / "ev"
+    res = runner.invoke(app, ["eval", "file", f"cycle.path={short_csv}", *GRID_ARGS, "eval.plots=false",
+                              "tracking.mode=background", f"hydra.run.dir={out}"])
+    assert res.exit_code == 0, res.output
+    assert "no trained policy found" not in res.output
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["methods"]) == {"dp", "rule", "ecms", "ddpg"}
+    assert s["methods"]["ddpg"]["train_run_id"] == train.info.run_id
+    assert s["methods"]["ddpg"]["policy"] == str(pol / "policy")
+    recorded = mc.get_run(tracking.wait_recorded(out, timeout_s=120))
+    assert recorded.data.tags["hev.tracking_mode"] == "background"
+    assert recorded.data.tags["upstream.train.ddpg"] == train.info.run_id
+
+
 def test_eval_bad_input_is_one_line(workdir, short_csv):
     import subprocess
     import sys

@@ -13,12 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra._internal.hydra import Hydra
 from typer.testing import CliRunner
 
 from hevems_cli import tracking
 from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
+from hevems_cli.errors import HevError
+from hevems_cli.tracking import journal as tracking_journal
+from pipelines import hydra_internals
 
 HEV = [sys.executable, "-m", "hevems_cli.cli"]
 COARSE = ["dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.plots=false", "dp.cache=false"]
@@ -102,15 +104,15 @@ def test_a_journal_left_halfway_is_recorded_once_by_repair(workdir, monkeypatch)
     def no_recorder(journal):
         raise OSError("no recorder in this test")
 
-    monkeypatch.setattr(tracking, "spawn_recorder", no_recorder)
+    monkeypatch.setattr(tracking_journal, "spawn_recorder", no_recorder)
     res = CliRunner().invoke(app, ["dp", *_cycle(workdir), *COARSE, f"hydra.run.dir={workdir / 'bg'}"])
     assert res.exit_code == 0, res.output
     out, journal = workdir / "bg", workdir / "bg" / tracking.JOURNAL
     listed = _hev(workdir, "runs")
     assert "1 journal(s) not in MLflow yet" in listed.stdout and "recorder none" in listed.stdout
     # a recorder that died after opening the run: the run exists, RUNNING, half logged
-    monkeypatch.setattr(tracking, "_log_metric_rows", lambda sr, rows: (_ for _ in ()).throw(RuntimeError("killed")))
-    with pytest.raises(tracking.HevError):
+    monkeypatch.setattr(tracking_journal, "_log_metric_rows", lambda sr, rows: (_ for _ in ()).throw(RuntimeError("killed")))
+    with pytest.raises(HevError):
         tracking.record_journal(journal)
     partial = tracking.read_journal(journal)["partial_run_id"]
     mc = tracking.client()
@@ -184,7 +186,7 @@ def test_figures_a_dead_recorder_left_are_drawn_by_repair(workdir, monkeypatch):
     def no_recorder(journal):
         raise OSError("no recorder in this test")
 
-    monkeypatch.setattr(tracking, "spawn_recorder", no_recorder)
+    monkeypatch.setattr(tracking_journal, "spawn_recorder", no_recorder)
     res = CliRunner().invoke(app, ["dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={workdir / 'bg'}"])
     assert res.exit_code == 0, res.output
     out = workdir / "bg"
@@ -209,6 +211,7 @@ def test_untracked_and_sync_stages_draw_their_figures_themselves(workdir):
 
 def test_a_single_run_composes_its_config_once(workdir, monkeypatch):
     calls = []
+    Hydra = hydra_internals.internal("hydra")
     compose_config = Hydra.compose_config
 
     def counted(self, *args, **kwargs):
