@@ -150,6 +150,37 @@ def test_a_reused_pid_counts_as_gone():
     assert tracking.process_state({**tags, "hev.pid_start": "1"}) == "gone"
 
 
+def test_liveness_reads_a_child_with_parentheses_in_its_name_and_counts_a_zombie_dead(tmp_path):
+    """/proc/PID/stat puts the command name in parentheses; a name holding ') ' must not shift the
+    fields. A killed child not yet reaped is a zombie: not running, its run's process 'gone'."""
+    from hevems_cli.tracking import liveness
+
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("no /proc on this system")
+    odd = tmp_path / "sl) e (ep"
+    odd.write_bytes(Path("/bin/sleep").read_bytes())
+    odd.chmod(0o755)
+    child = subprocess.Popen([str(odd), "30"])
+    try:
+        comm, deadline = Path(f"/proc/{child.pid}/comm"), time.monotonic() + 10
+        while comm.read_text().strip() != odd.name and time.monotonic() < deadline:  # until the exec
+            time.sleep(0.01)
+        assert comm.read_text().strip() == odd.name
+        assert child.pid in liveness.child_pids() and liveness.running(child.pid)
+        tags = {"hev.host": socket.gethostname(), "hev.pid": str(child.pid),
+                "hev.pid_start": liveness.start_ticks(child.pid)}
+        assert tracking.process_state(tags) == "alive"
+        assert liveness.wait_exited([child.pid], timeout_s=0.3, poll_s=0.05) == [child.pid]
+        os.kill(child.pid, signal.SIGKILL)
+        assert liveness.wait_exited([child.pid], timeout_s=10, poll_s=0.05) == []  # a zombie now, not reaped
+        assert liveness.zombie(child.pid) and not liveness.running(child.pid)
+        assert tracking.process_state(tags) == "gone"
+    finally:
+        child.kill()
+        child.wait()
+    assert not liveness.running(child.pid) and child.pid not in liveness.child_pids()
+
+
 # --- tracking store ----------------------------------------------------------------------------
 
 def _closed_port() -> int:
