@@ -18,8 +18,8 @@ from hevems_cli.cycles import load_cycle
 from hevems_cli.dp import solve_cached
 from hevems_cli.dp.soc_correction import DPReference, FuelSocCurve, fuel_soc_table, vehicle_g_per_soc
 from hevems_cli.errors import HevError
-from hevems_cli.evaluation import figures as F
-from hevems_cli.evaluation import sources as S
+from hevems_cli.evaluation import figures as eval_figures
+from hevems_cli.evaluation import sources as eval_sources
 from hevems_cli.evaluation.baselines import BASELINES, EvalCase, MethodRun, closed_loop
 from hevems_cli.evaluation.report import text_table, write_report
 from hevems_cli.evaluation.scoring import add_pct_of_dp, curve_points, score
@@ -54,9 +54,9 @@ def _case(cfg: EvalConfig, run: StageRun) -> EvalCase:
     return EvalCase(cfg, pt, cycle, steps, dp, time.perf_counter() - t0)
 
 
-def _sources(cfg: EvalConfig, run: StageRun) -> list[S.PolicySource]:
+def _sources(cfg: EvalConfig, run: StageRun) -> list[eval_sources.PolicySource]:
     ecfg = cfg.eval
-    sources = S.resolve_sources(list(ecfg.runs), _read_client(cfg, run), f"{cfg.tracking.experiment_prefix}-train",
+    sources = eval_sources.resolve_sources(list(ecfg.runs), _read_client(cfg, run), f"{cfg.tracking.experiment_prefix}-train",
                                 list(ecfg.agents))
     if not sources:
         print("hev eval: no trained policy found (give eval.runs=[RUN_ID,...] or train one); "
@@ -64,11 +64,11 @@ def _sources(cfg: EvalConfig, run: StageRun) -> list[S.PolicySource]:
     return sources
 
 
-def _run_methods(case: EvalCase, sources: list[S.PolicySource]) -> dict[str, MethodRun]:
+def _run_methods(case: EvalCase, sources: list[eval_sources.PolicySource]) -> dict[str, MethodRun]:
     """Every baseline of the registry, then every policy, driven over the cycle."""
     runs = {name: b.run(case) for name, b in BASELINES.items()}
     for src in sources:
-        runs[src.name] = closed_loop(case, S.load(src).controller(case.steps, case.pt))
+        runs[src.name] = closed_loop(case, eval_sources.load(src).controller(case.steps, case.pt))
         print(f"hev eval: {src.name} <- {src.ref}")
     return runs
 
@@ -94,7 +94,7 @@ def _reference(case: EvalCase, runs: dict[str, MethodRun]) -> tuple[DPReference,
 
 
 def _score_methods(case: EvalCase, ref: DPReference, runs: dict[str, MethodRun],
-                   sources: list[S.PolicySource]) -> dict[str, dict]:
+                   sources: list[eval_sources.PolicySource]) -> dict[str, dict]:
     by_name = {s.name: s for s in sources}
     rho, dist = case.cfg.vehicle.fuel_density_kgpl, case.steps.distance_m
     methods: dict[str, dict] = {}
@@ -114,7 +114,7 @@ def _score_methods(case: EvalCase, ref: DPReference, runs: dict[str, MethodRun],
     return methods
 
 
-def _write_trajectories(case: EvalCase, runs: dict[str, MethodRun], sources: list[S.PolicySource],
+def _write_trajectories(case: EvalCase, runs: dict[str, MethodRun], sources: list[eval_sources.PolicySource],
                         out_dir: Path) -> Path:
     traj_dir = out_dir / "trajectories"
     by_name = {s.name: s for s in sources}
@@ -129,20 +129,20 @@ def _write_trajectories(case: EvalCase, runs: dict[str, MethodRun], sources: lis
 
 
 def _figures(case: EvalCase, ref: DPReference, runs: dict[str, MethodRun], methods: dict[str, dict],
-             sources: list[S.PolicySource], out_dir: Path) -> list[Path]:
+             sources: list[eval_sources.PolicySource], out_dir: Path) -> list[Path]:
     name = case.cycle.name
     trajs = {n: r.trajectory for n, r in runs.items()}
-    figs = [F.soc_figure(trajs, out_dir / "soc.png", name)]
+    figs = [eval_figures.soc_figure(trajs, out_dir / "soc.png", name)]
     # power split of each policy against DP; of the other baselines when there is no policy
     split = [s.name for s in sources] or [n for n in BASELINES if n != "dp"]
     for n in split:
-        figs.append(F.power_split_figure(n, trajs[n], case.dp.trajectory, out_dir / f"power_split_{n}.png",
+        figs.append(eval_figures.power_split_figure(n, trajs[n], case.dp.trajectory, out_dir / f"power_split_{n}.png",
                                          name, list(trajs)))
     if sources:
         curves = {s.name: s.reward_curve for s in sources if s.reward_curve is not None}
-        figs.append(F.reward_figure(curves, out_dir / "rewards.png"))
-    figs.append(F.operating_points_figure(case.pt, trajs, out_dir / "operating_points.png", name))
-    figs.append(F.correction_figure(ref, methods, out_dir / "correction.png", name))
+        figs.append(eval_figures.reward_figure(curves, out_dir / "rewards.png"))
+    figs.append(eval_figures.operating_points_figure(case.pt, trajs, out_dir / "operating_points.png", name))
+    figs.append(eval_figures.correction_figure(ref, methods, out_dir / "correction.png", name))
     return figs
 
 
@@ -176,7 +176,7 @@ def _summary(case: EvalCase, ref: DPReference, methods: dict[str, dict], figs: l
     }
 
 
-def _track(run: StageRun, cycle: str, methods: dict[str, dict], sources: list[S.PolicySource],
+def _track(run: StageRun, cycle: str, methods: dict[str, dict], sources: list[eval_sources.PolicySource],
            outputs: list[tuple[Path, str | None]], traj_dir: Path) -> None:
     for name, m in methods.items():
         run.log_metrics({f"{name}.{k}": v for k, v in m.items()})
