@@ -9,7 +9,7 @@ job:
   chdir: false
 callbacks:
   mlflow_parent:
-    _target_: hevems_cli.tracking.MultirunParentCallback
+    _target_: hevems_cli.tracking.sweep.MultirunParentCallback
   # after the parent run is closed: count the failed jobs (run_hydra exits 1 when any failed)
   sweep_outcome:
-    _target_: pipelines.runner.SweepOutcome
+    _target_: hevems_cli.tracking.sweep.SweepOutcome
