@@ -5,7 +5,7 @@ TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench reproduce reproduce-quick clean wheel docs docs-check
+.PHONY: install demo test test-fast lint bench reproduce reproduce-quick clean wheel docs docs-check
 
 $(STAMP): pyproject.toml setup.py
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -44,8 +44,15 @@ wheel: $(STAMP)
 	rm -rf build
 	$(BIN)/python -m pip wheel --no-deps --no-build-isolation -w dist .
 
+# the whole suite (tests/unit/ and tests/integration/) on every core (pytest-xdist); CI runs it
+# before `make reproduce-quick`. PYTEST_ARGS passes more, e.g. `make test PYTEST_ARGS="-x -k dp"`
+PYTEST_N ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(PYTEST_N) $(PYTEST_ARGS)
+
+# the edit loop: the unit tier only (fast, in-process tests; tests/unit/)
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(PYTEST_N) tests/unit $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -62,7 +69,7 @@ docs: $(STAMP)
 	$(BIN)/hev docs --slow
 
 # re-run the fast blocks (DP, simulate, ingest, CLI errors, config defaults; ~1 min) and fail on a
-# difference beyond each block's stated tolerance (tests/test_docs.py runs the same check)
+# difference beyond each block's stated tolerance (tests/integration/test_docs.py runs the same check)
 docs-check: $(STAMP)
 	$(BIN)/hev docs --check
 

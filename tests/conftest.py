@@ -1,13 +1,37 @@
-"""Shared fixtures: an isolated working directory with its own MLflow store."""
+"""Shared fixtures and the test tiers.
+
+Tiers: a test's folder is its tier, `tests/unit/` (fast, in-process: `make test-fast`) or
+`tests/integration/` (end-to-end stages, subprocesses, training, the wheel, the docs check); the
+folder's marker (`unit` / `integration`, registered in pyproject.toml) is added to every test in
+it, so `-m unit` and `-m integration` select the same tests as the folders.
+
+Fixtures: `workdir` (an isolated working directory with its own MLflow store), `pt` (the default
+powertrain), `udds` (its UDDS steps) and the `ingest_` helpers. The suite runs under pytest-xdist
+(`-n auto`): a test that writes anything uses `workdir` or `tmp_path`, never the checkout.
+"""
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
 os.environ.setdefault("HEV_NO_PROGRESS", "1")
 
+TESTS = Path(__file__).resolve().parent
+
+TIERS = ("unit", "integration")
+
+def pytest_collection_modifyitems(config, items):
+    """Mark each test with the tier of its folder (tests/unit/... -> `unit`)."""
+    for item in items:
+        try:
+            top = Path(item.path).resolve().relative_to(TESTS).parts[0]
+        except ValueError:  # collected from outside tests/
+            continue
+        if top in TIERS:
+            item.add_marker(getattr(pytest.mark, top))
 
 @pytest.fixture
 def workdir(tmp_path, monkeypatch):
@@ -16,17 +40,29 @@ def workdir(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     return tmp_path
 
+@pytest.fixture(scope="module")
+def pt():
+    """The default powertrain (VehicleConfig()); a module may override it with its own vehicle."""
+    from hevems_cli.configs.common import VehicleConfig
+    from hevems_cli.model.build import build_powertrain
+
+    return build_powertrain(VehicleConfig())
+
+@pytest.fixture(scope="module")
+def udds(pt):
+    """The UDDS steps of `pt`."""
+    from hevems_cli.cycles import Cycle
+    from hevems_cli.model.api import prepare_steps
+
+    return prepare_steps(pt, Cycle.standard("udds"))
 
 # --- hev ingest helpers (prefixed ingest_) -----------------------------------------------------
 INGEST_BASE_FILE = "data/realworld/cmap/4115957_1/2007-04-09.csv"
 INGEST_BASE_TRIP = "cmap_4115957_1_20070409T185216"  # 377 s, 6.8 km, no drop-outs
 
-
 @pytest.fixture(scope="session")
 def ingest_cmap_trip():
     """A real CMAP trip (1 Hz Cycle) cut from its raw day file by the ingest code itself."""
-    from pathlib import Path
-
     from hevems_cli.cycles import Cycle
     from hevems_cli.ingest.batch import load_source
     from hevems_cli.ingest.process import process_file
@@ -37,7 +73,6 @@ def ingest_cmap_trip():
     trip = next(t for t in res.trips if t.trip_id == INGEST_BASE_TRIP)
     return Cycle(trip.trip_id, trip.frame["time_s"].to_numpy(), trip.frame["speed_mps"].to_numpy(),
                  metadata=trip.metadata)
-
 
 @pytest.fixture(scope="session")
 def ingest_base_log(ingest_cmap_trip):

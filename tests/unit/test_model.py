@@ -17,11 +17,6 @@ from hevems_cli.model.build import RPM, bilinear, build_powertrain
 from hevems_cli.paths import DATA_DIR
 
 
-@pytest.fixture(scope="module")
-def pt():
-    return build_powertrain(VehicleConfig())
-
-
 @pytest.mark.parametrize(
     "v0, v1",
     [(0.0, 0.0), (10.0, 10.0), (10.0, 12.0), (20.0, 18.0), (0.0, 1.5), (30.0, 30.5)],

@@ -9,7 +9,7 @@ import yaml
 
 from hevems_cli.configs import compose_typed
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SPLIT = yaml.safe_load((ROOT / "conf/split/leave_vehicles_out.yaml").read_text())
 CATALOG = pd.read_parquet(ROOT / "data/catalog/catalog.parquet").set_index("trip_id")
 

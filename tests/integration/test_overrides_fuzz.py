@@ -141,6 +141,6 @@ def test_bad_overrides_in_a_real_process_and_under_multirun(stage, workdir):
     for args in ([*plain], ["-m", *swept]):
         res = subprocess.run([sys.executable, "-m", "hevems_cli.cli", stage, *args], cwd=workdir,
                              capture_output=True, text=True, timeout=120,
-                             env={"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin",
+                             env={"PYTHONPATH": str(Path(__file__).resolve().parents[2]), "PATH": "/usr/bin:/bin",
                                   "MLFLOW_TRACKING_URI": f"sqlite:///{workdir / 'mlflow.db'}", "HEV_NO_PROGRESS": "1"})
         _assert_one_line(stage, args, res.returncode, res.stderr)

@@ -33,7 +33,7 @@ from hevems_cli.paths import CONF_DIR, DATA_DIR
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # what the build reads (pyproject.toml, setup.py, MANIFEST.in); everything else stays behind
 SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "hevems_cli", "pipelines", "conf", "data")
 BUILD_LITTER = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc", "*.egg-info")

@@ -8,27 +8,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+from hevems_cli.configs.common import ProblemConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.configs.simulate import RuleControllerConfig
 from hevems_cli.controllers.rule import rule_policy
-from hevems_cli.cycles import Cycle
 from hevems_cli.dp import fuel_at_final_soc, fuel_vs_final_soc, solve, tradeoff_slope
-from hevems_cli.model.api import evaluate_actions, prepare_steps, rollout, trajectory_figures
-from hevems_cli.model.build import build_powertrain
+from hevems_cli.model.api import evaluate_actions, rollout, trajectory_figures
 
 CFG = DPGridConfig(progress=False, cache=False)
 BAND = 0.001  # DP's final SoC is pinned to [s, s + 2 BAND] above the other controller's s
-
-
-@pytest.fixture(scope="module")
-def pt():
-    return build_powertrain(VehicleConfig())
-
-
-@pytest.fixture(scope="module")
-def udds(pt):
-    return prepare_steps(pt, Cycle.standard("udds"))
 
 
 def _pinned(pt, steps, problem, socs):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 PACKAGES = ("hevems_cli", "pipelines")
 CLI = "hevems_cli.cli"  # the top layer: the one library-side module allowed to import pipelines
 TRACKING = "hevems_cli.tracking"

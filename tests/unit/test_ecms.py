@@ -1,4 +1,5 @@
-"""Adaptive ECMS (controller=ecms): the per-step argmin, optimality against DP, the CLI contract.
+"""Adaptive ECMS (controller=ecms): the per-step argmin, optimality against DP (the CLI contract:
+tests/integration/test_ecms_cli.py).
 
 DP references are DP with the final SoC pinned (`dp.fuel_vs_final_soc`, band +-PIN_TOL) at the
 controller's own final SoC and at SoC_0, so no fuel-final-SoC curve is interpolated; the at most
@@ -8,10 +9,7 @@ PIN_TOL * |dF/dSoC - lambda_0|, below 0.01 g here).
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -40,11 +38,6 @@ PIN_TOL = 2e-4
 # so DP's own answer may be up to that much above the optimum a finer-grained policy can reach
 DP_GRID_TOL = 1e-3
 DP_GRID = DPGridConfig(progress=False, cache=False, plots=False)
-
-
-@pytest.fixture(scope="module")
-def pt():
-    return build_powertrain(VehicleConfig())
 
 
 def _steps(pt, name):
@@ -220,38 +213,4 @@ def test_bad_values_are_one_line_errors(bad, needle):
         check_ecms_config(EcmsConfig(**bad))
 
 
-# ---------------------------------------------------------------- (4) CLI contract
-
-
-def _hev(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
-
-
-def test_simulate_ecms_writes_the_contract_summary(workdir):
-    res = _hev("simulate", "cycle=hwfet", "controller=ecms", "ecms.k_p=1500", "plots=false",
-               "tracking.enabled=false", f"hydra.run.dir={workdir}/run", cwd=workdir)
-    assert res.returncode == 0, res.stderr
-    summary = json.loads((workdir / "run/summary.json").read_text())
-    assert summary["controller"] == "ecms" and summary["cycle"] == "hwfet"
-    for key in ("fuel_g", "fuel_l_per_100km", "mpg", "soc_final", "soc_min", "cost_total", "distance_km",
-                "lambda0_g_per_soc", "wall_s"):
-        assert isinstance(summary[key], float), key
-    assert summary["soc_min"] <= min(0.6, summary["soc_final"])
-    assert summary["cost_total"] >= summary["fuel_g"]
-
-
-@pytest.mark.parametrize("override, needle", [
-    ("ecms.k_p=-5", "ecms.k_p"),
-    ("ecms.lambda0_source=dpp", "ecms.lambda0_source"),
-    ("ecms.grid_step_w=fine", "ecms.grid_step_w"),
-    ("ecms.lambda0_cycle=nosuch", "ecms.lambda0_cycle"),
-])
-def test_simulate_ecms_bad_value_fails_in_one_line(workdir, override, needle):
-    extra = ["ecms.lambda0_source=dp"] if "lambda0_cycle" in override else []
-    res = _hev("simulate", "controller=ecms", override, *extra, "tracking.enabled=false",
-               f"hydra.run.dir={workdir}/run", cwd=workdir)
-    assert res.returncode != 0
-    err = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(err) == 1, res.stderr
-    assert err[0].startswith("hev simulate: error:") and needle in err[0]
+# (4) the CLI contract (`hev simulate controller=ecms` in a process): tests/integration/test_ecms_cli.py

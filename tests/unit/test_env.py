@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+from hevems_cli.configs.common import ProblemConfig
 from hevems_cli.configs.train import EnvConfig, Shaping
 from hevems_cli.cycles import Cycle
 from hevems_cli.env import HevEnv, ShapedEnv, TrainingSet, VecEnv, obs_spec, run_open_loop, shape
@@ -15,14 +15,8 @@ from hevems_cli.env.shaping import shaped_reward
 from hevems_cli.errors import HevError
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import PROJECTION_GRID_W, evaluate_actions, prepare_steps, rollout
-from hevems_cli.model.build import build_powertrain
 
 PROBLEM = ProblemConfig()
-
-
-@pytest.fixture(scope="module")
-def pt():
-    return build_powertrain(VehicleConfig())
 
 
 @pytest.fixture(scope="module")

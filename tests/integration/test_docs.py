@@ -18,7 +18,7 @@ from hevems_cli.docsgen.registry import BLOCKS, FAST, Block
 from hevems_cli.docsgen.runs import Runs, hev_executable
 from hevems_cli.errors import HevError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # ---- markers ----------------------------------------------------------------------------------------

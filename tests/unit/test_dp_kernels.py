@@ -31,16 +31,6 @@ def _head(steps, n):
     return replace(steps, **cut, distance_m=float(np.sum(cut["vbar_mps"] * cut["dt_s"])))
 
 
-@pytest.fixture(scope="module")
-def pt():
-    return build_powertrain(VehicleConfig())
-
-
-@pytest.fixture(scope="module")
-def udds(pt):
-    return prepare_steps(pt, Cycle.standard("udds"))
-
-
 def _compare(pt, steps, cfg, problem):
     term = make_terminal(cfg, problem)
     j_nb, k_nb = Solver(pt, steps, problem, cfg).backward(term)

@@ -15,7 +15,7 @@ import pytest
 from hevems_cli.agents.ddpg import DDPG
 from hevems_cli.agents.dql import DQL
 from hevems_cli.agents.policy import Policy, load_policy, save_policy
-from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+from hevems_cli.configs.common import ProblemConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.configs.simulate import EcmsConfig
 from hevems_cli.configs.train import ActionKind, DDPGConfig, DQLConfig, EnvConfig
@@ -32,16 +32,10 @@ from hevems_cli.env.equivalence import (
 )
 from hevems_cli.errors import HevError
 from hevems_cli.model.api import prepare_steps, rollout
-from hevems_cli.model.build import build_powertrain
 from hevems_cli.model.powertrain import new_split_buffer
 
 PROBLEM = ProblemConfig()
 ENV = EnvConfig(action=ActionKind.equivalence)
-
-
-@pytest.fixture(scope="module")
-def pt():
-    return build_powertrain(VehicleConfig())
 
 
 @pytest.fixture(scope="module")

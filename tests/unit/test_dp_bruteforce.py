@@ -19,23 +19,17 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from hevems_cli.configs.common import ProblemConfig, VehicleConfig
+from hevems_cli.configs.common import ProblemConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.problem import Terminal, make_terminal
 from hevems_cli.dp.solver import Solver
 from hevems_cli.model import powertrain as K
 from hevems_cli.model.api import prepare_steps
-from hevems_cli.model.build import build_powertrain
 
 PE_W = (0.0, 10000.0, 20000.0, 30000.0)
 N_STEPS = 6
 SOC0 = 0.6
-
-
-@pytest.fixture(scope="module")
-def pt():
-    return build_powertrain(VehicleConfig())
 
 
 def _slice(steps, k0, n):

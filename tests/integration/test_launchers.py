@@ -21,7 +21,7 @@ from hevems_cli.tracking import client
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None,
                                 reason="hydra-submitit-launcher not installed (pip install -e '.[dev]')")
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _env(workdir: Path) -> dict:

@@ -26,7 +26,7 @@ from hevems_cli.bench import short_cycle_csv
 from hevems_cli.tracking import client, running_runs
 from pipelines import runs as runs_stage
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 KILL_POINTS = int(os.environ.get("HEV_KILL_POINTS", "1"))
 SEED = 12
 
