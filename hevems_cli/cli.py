@@ -36,7 +36,7 @@ def stage_argv(argv: list[str]) -> tuple[str, list[str]] | None:
     A stage command hands every argument after its name to Hydra, unread (HYDRA_ARGS), so `hev`
     can do that itself without building Typer's command tree: that costs ~0.1 s of CPU (Typer
     types every option of every command, importing pydantic), of a ~1.5 s `hev dp`. "--" is left
-    to Typer (Click swallows it); tests/test_startup.py checks that both give Hydra the same list."""
+    to Typer (Click swallows it); tests/integration/test_startup.py checks that both give Hydra the same list."""
     if not argv or argv[0] not in STAGES or "--" in argv:
         return None
     args = list(argv[1:])

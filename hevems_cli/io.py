@@ -85,7 +85,7 @@ def _arrow_array(a: np.ndarray):
 
 def _table_from_columns(columns: Mapping[str, np.ndarray]):
     """The Arrow table `pa.Table.from_pandas(pd.DataFrame(columns), preserve_index=False)` makes,
-    b"pandas" metadata included (so the file is the same, byte for byte: tests/test_startup.py),
+    b"pandas" metadata included (so the file is the same, byte for byte: tests/integration/test_startup.py),
     for float64 / int64 / bool columns, without importing pandas; None for anything else (other
     dtypes, NaN, which pandas writes as null)."""
     import pyarrow as pa

@@ -7,7 +7,7 @@ for kernels that use no linear algebra. `skip_blas_probe()` imports that module 
 hidden, so the flag is False and SciPy is never loaded. What that changes: nothing for our kernels
 (none calls np.dot, np.linalg, np.correlate or np.convolve); and np.dot / np.linalg in a kernel
 compiled later in the same process still work (they import SciPy themselves when compiled,
-tests/test_startup.py); only np.correlate / np.convolve on floats would take numba's plain loop
+tests/integration/test_startup.py); only np.correlate / np.convolve on floats would take numba's plain loop
 instead of BLAS.
 """
 

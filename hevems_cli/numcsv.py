@@ -3,7 +3,7 @@
 Why: pandas costs ~0.3 s of CPU to import, a fifth of a whole `hev dp cycle=udds`, and the shipped
 standard cycles and maps are all a header line plus rows of decimal numbers. `read_numeric_csv`
 parses exactly that shape with Python's `float` (correctly rounded, as pandas' parser is for these
-files: tests/test_startup.py compares every shipped CSV with `pandas.read_csv` bit for bit) and
+files: tests/integration/test_startup.py compares every shipped CSV with `pandas.read_csv` bit for bit) and
 returns None for anything else (quotes, empty cells, text, ragged rows), so that the caller falls
 back to pandas, which handles (and reports) the general case.
 """

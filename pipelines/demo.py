@@ -8,7 +8,7 @@
 then prints the comparison table and where report.md is. Each stage is a subprocess of `hev`
 (the commands are printed); outputs go under `outputs/demo/<time>/` in the working directory, runs
 into the working directory's MLflow store. `hev demo --help` for the options
-(a shorter budget, other cycles); `tests/test_pipeline_smoke.py` runs the same code on a short cycle.
+(a shorter budget, other cycles); `tests/integration/test_pipeline_smoke.py` runs the same code on a short cycle.
 """
 
 from __future__ import annotations

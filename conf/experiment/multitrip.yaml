@@ -1,7 +1,7 @@
 # @package _global_
 # Multi-trip ("human-like") training, the seed's Sec. 3: DP-optimal controls of many historical
 # real-world trips as expert knowledge. The training set is the `train` list of the leave-vehicles-out
-# split, conf/split/leave_vehicles_out.yaml (its header gives the rule; tests/test_split.py checks that
+# split, conf/split/leave_vehicles_out.yaml (its header gives the rule; tests/unit/test_split.py checks that
 # the two lists are the same). Episode e runs trip e mod 28: 112 episodes = 4 passes over the 28 trips,
 # 92616 env steps, about the env steps of `experiment=demo` on cycle1 (48 x 1813).
 # hev train experiment=multitrip agent=ddpg_expert ; evaluate on the split's `held_out` trips.

@@ -9,7 +9,7 @@
 #             23154 s in all;
 #   held out: cycle2, trip A, trip B and the first 2 trips lasting 400-2000 s of each held-out vehicle:
 #             15 trips of 6 vehicles, 16699 s.
-# tests/test_split.py checks the rule (disjoint households, counts, every id in the catalog) and that
+# tests/unit/test_split.py checks the rule (disjoint households, counts, every id in the catalog) and that
 # conf/experiment/multitrip.yaml trains on exactly `train`.
 held_out_households: ["4114555", "4115957", "4116361", "4116728", "4116813"]
 train:

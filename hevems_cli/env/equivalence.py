@@ -62,7 +62,7 @@ def _implied(pt, vbar, force, pd, dt, soc, target_w, levels, lam0, span, grid_w,
     """`engine_power_of_action` at every level, with the model evaluated once per grid power and
     step instead of once per level (the levels only reprice the same outcomes): the same floating-
     point operations in the same order as `ecms_engine_power`, so the same argmin, ties included
-    (tests/test_equivalence_action.py compares the two)."""
+    (tests/unit/test_equivalence_action.py compares the two)."""
     out = np.zeros(SPLIT_FIELDS)
     n = int(math.floor(pt.pe_max_w / grid_w + 1e-9)) + 1
     if n * grid_w < pt.pe_max_w + 0.5 * grid_w:

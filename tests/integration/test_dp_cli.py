@@ -38,7 +38,7 @@ def _hev(tmp_path, *args, timeout=120):
 
 def test_cli_udds_outputs_and_mlflow(tmp_path):
     out = tmp_path / "out"
-    # sync: the run is in MLflow when the command returns (background: tests/test_startup.py)
+    # sync: the run is in MLflow when the command returns (background: tests/integration/test_startup.py)
     r = _hev(tmp_path, "cycle=udds", f"hydra.run.dir={out}", "dp.progress=false", "dp.tradeoff=true",
              "dp.tradeoff_offsets=[-0.02,0.0,0.02]", "dp.terminal=hard", "tracking.mode=sync")
     assert r.returncode == 0, r.stderr

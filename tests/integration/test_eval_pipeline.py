@@ -195,7 +195,7 @@ def test_eval_stage_end_to_end(workdir, short_csv):
     assert dp["pct_of_dp"] == pytest.approx(100.0)
     # DP is optimal for the SoC-corrected fuel: nothing beats it by more than the interpolation
     # (not for ECMS: DP's curve prices the SoC_ref penalty, ECMS's fuel-only argmin may run below
-    # SoC_ref and save fuel DP would not; tests/test_ecms.py holds the invariants that are true)
+    # SoC_ref and save fuel DP would not; tests/unit/test_ecms.py holds the invariants that are true)
     assert rule["pct_of_dp"] <= 100.5 and ddpg["pct_of_dp"] <= 100.5
     assert ddpg["episodes"] == 7 and ddpg["train_wall_s"] == 90.0 and ddpg["train_cycle"] == "udds"
     assert ddpg["decision_us"] > 0 and rule["decision_us"] > 0 and ecms["decision_us"] > 0 and dp["decision_us"] is None

@@ -1,5 +1,5 @@
 """n-step returns (`agents.nstep`): the rows against hand calculations and closed forms, the
-agents' replay built from them (their TD target: tests/test_agents.py)."""
+agents' replay built from them (their TD target: tests/unit/test_agents.py)."""
 
 from __future__ import annotations
 
