@@ -44,15 +44,18 @@ wheel: $(STAMP)
 	rm -rf build
 	$(BIN)/python -m pip wheel --no-deps --no-build-isolation -w dist .
 
-# the whole suite (tests/unit/ and tests/integration/) on every core (pytest-xdist); CI runs it
-# before `make reproduce-quick`. PYTEST_ARGS passes more, e.g. `make test PYTEST_ARGS="-x -k dp"`
-PYTEST_N ?= auto
+# the whole suite (tests/unit/ and tests/integration/), one pytest-xdist worker per CPU the process
+# may use (-n logical; PYTEST_N=0: no workers, one process); CI runs it
+# before `make reproduce-quick`. PYTEST_ARGS passes more, e.g. `make test PYTEST_ARGS="-x -k dp"`;
+# loadgroup: a file marked xdist_group stays on one worker (its module fixture is built once)
+PYTEST_N ?= logical
+XDIST := -n $(PYTEST_N) --dist loadgroup
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(PYTEST_N) $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q $(XDIST) $(PYTEST_ARGS)
 
 # the edit loop: the unit tier only (fast, in-process tests; tests/unit/)
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(PYTEST_N) tests/unit $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q $(XDIST) tests/unit $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

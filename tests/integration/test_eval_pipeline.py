@@ -25,6 +25,9 @@ from hevems_cli.evaluation.scoring import add_pct_of_dp, score
 from hevems_cli.model.api import evaluate_actions, prepare_steps, rollout, trajectory_figures
 from hevems_cli.model.build import build_powertrain
 
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("eval_pipeline")
+
 runner = CliRunner()
 GRID = DPGridConfig(soc_step=0.002, pe_step_w=1000.0, progress=False, cache=False)
 GRID_ARGS = ["eval.dp.soc_step=0.002", "eval.dp.pe_step_w=1000", "eval.dp.progress=false", "eval.curve_min_points=5"]

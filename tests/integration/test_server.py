@@ -19,6 +19,9 @@ from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
 from hevems_cli.tracking import client, wait_recorded
 
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("server")
+
 HEV = [sys.executable, "-m", "hevems_cli.cli"]
 runner = CliRunner()
 

@@ -31,7 +31,8 @@ from hevems_cli.cycles import Cycle
 from hevems_cli.io import sha256_file
 from hevems_cli.paths import CONF_DIR, DATA_DIR
 
-pytestmark = pytest.mark.slow
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("wheel")]
 
 ROOT = Path(__file__).resolve().parents[2]
 # what the build reads (pyproject.toml, setup.py, MANIFEST.in); everything else stays behind

@@ -12,6 +12,9 @@ import pytest
 from hevems_cli.errors import HevError
 from hevems_cli.evaluation.sources import resolve_sources
 
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("eval_sources")
+
 
 def _policy(folder, agent):
     (folder / "policy").mkdir(parents=True)

@@ -14,6 +14,9 @@ from hevems_cli.bench.synthetic_logs import BAD_KINDS, bad_log, write_csv, write
 from hevems_cli.catalog import LOCK
 from hevems_cli.ingest.batch import ingest_direct
 
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("ingest_badfiles")
+
 DAY = "2007-04-09"
 REJECTED = {
     "truncated": [r"cannot open as \.xlsx", "truncated"],

@@ -16,6 +16,9 @@ from hevems_cli.cycles import load_cycle, load_trip
 from hevems_cli.ingest.batch import ingest_direct, load_source
 from hevems_cli.paths import DATA_DIR
 
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("ingest_cmap")
+
 CMAP = DATA_DIR / "realworld" / "cmap"
 
 
