@@ -36,12 +36,31 @@ def _train_args(workdir: Path) -> list[str]:
             "agent=ddpg", "train.episodes=8", "train.checkpoint_every=1", "train.plots=false", "seed=3"]
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_process_left():
+    """A failed assertion must not leave a training process running into the next test (its
+    Popen, collected there, would fail that test with a ResourceWarning)."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        if proc.stderr is not None:
+            proc.stderr.close()
+
+
 def _start(workdir: Path, out: Path, extra: list[str]) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH")))),
                HEV_NO_PROGRESS="1", MLFLOW_TRACKING_URI=f"sqlite:///{workdir / 'mlflow.db'}")
-    return subprocess.Popen([sys.executable, "-m", "hevems_cli.cli", *_train_args(workdir), *extra,
+    proc = subprocess.Popen([sys.executable, "-m", "hevems_cli.cli", *_train_args(workdir), *extra,
                              f"hydra.run.dir={out}"], cwd=workdir, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    _STARTED.append(proc)
+    return proc
 
 
 def _first_checkpoint(proc: subprocess.Popen, out: Path, timeout_s: float = 300.0) -> float:
