@@ -4,7 +4,7 @@
 
 Deterministic (fixed seeds, fixed workbook dates): a rerun gives the same bytes, so the shipped
 catalog's manifest stays current. How a log is made: hevems_cli/ingest/synthetic.py.
-tests/dev/test_samples.py checks that a rerun rewrites the shipped files byte for byte.
+tests/integration/lab/test_dev_samples.py checks that a rerun rewrites the shipped files byte for byte.
 """
 
 from __future__ import annotations

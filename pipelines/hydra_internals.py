@@ -20,7 +20,7 @@ without `@hydra.main`'s run-mode probe and our separate check composition: each 
   `hydra.types.HydraContext(config_loader=, callbacks=)`.
 
 `check_compatible()` checks that every one exists and takes the arguments we pass (tests call it:
-tests/test_hydra_internals.py); a missing one is `HydraIncompatible`, naming the symbol and the
+tests/unit/test_hydra_internals.py); a missing one is `HydraIncompatible`, naming the symbol and the
 installed Hydra version. The other stage paths (`-m`, Hydra's flags) use `@hydra.main` only.
 """
 

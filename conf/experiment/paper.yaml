@@ -3,7 +3,7 @@
 # 1000 episodes, replay memory 2000, batch 64, epsilon 1 * 0.001^t; state (v, a, SoC); engine
 # power in [0, 57] kW; the reward -(fuel + delta * dSoC^2) unshaped. Only what differs from our
 # defaults (docs/train.md, "Defaults and the paper"): the learning rate, batch and state are ours
-# too (tests/test_config_defaults.py checks that experiment=paper composes to every seed value
+# too (tests/unit/test_config_defaults.py checks that experiment=paper composes to every seed value
 # above). The seed does not give an update ratio or network sizes: ours are used.
 # hev train experiment=paper agent=ddpg_expert cycle=cycle1
 agent:

@@ -13,7 +13,7 @@ gravity_mps2: 9.81          # scalars veh_gravity (VEH_PRIUS_JPN.m)
 # FC_PRIUS_JPN.m says 43 kW @ 4000 rpm; its max-torque table gives 75.2 lb-ft x 1.356 = 101.97 N*m at
 # 4000 rpm = 42.71 kW, the most the engine can deliver inside [1000, 4000] rpm.
 engine_power_max_w: 42700.0
-# The same as the schema's (THS-II) defaults, so not restated here (tests/test_vehicle_advisor.py checks
+# The same as the schema's (THS-II) defaults, so not restated here (tests/unit/test_vehicle_advisor.py checks
 # the composed values against the scalars): wheel_radius_m (scalars wh_radius, WH_PRIUS_JPN.m),
 # final_drive_ratio (fd_ratio, TX_PRIUS_CVT_JPN.m), ring_teeth and sun_teeth (tx_pg_r, tx_pg_s),
 # engine_speed_min_rpm (lowest speed of the FC_PRIUS_JPN fuel map; PTC idles at 1200 rpm),

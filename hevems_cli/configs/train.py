@@ -402,7 +402,7 @@ def resume_free_keys(cfg) -> set[str]:
 # History, not defaults (docs/ARCHITECTURE.md, "Where defaults live"): written out, never derived from
 # the schema, because what an older hev did does not move when a default does (were n_step's default
 # 3 one day, an old checkpoint still learned with one-step targets). Today every value is also the
-# key's default, so a default run resumes such a checkpoint (tests/test_train.py checks both).
+# key's default, so a default run resumes such a checkpoint (tests/integration/test_train.py checks both).
 ADDED_SINCE_CHECKPOINT_FORMAT_2: dict[str, object] = {
     "agent.n_step": 1,
     "agent.action_search": 0,

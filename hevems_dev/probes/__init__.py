@@ -3,7 +3,7 @@
 Run from a checkout: `python -m hevems_dev.probes.NAME ...` (each module's docstring gives its
 arguments and the section it backs). Each uses only public API and config keys -- an extra `hev eval`
 method is an entry of the documented registry `evaluation.baselines.BASELINES`, an agent variant is
-a set of overrides -- so a refactor that breaks one breaks its test in tests/dev/, not its evidence
+a set of overrides -- so a refactor that breaks one breaks its test in tests/integration/lab/, not its evidence
 silently. A probe that needed to patch private code left the repository with its claim
 (docs/ARCHITECTURE.md, "Product and lab").
 

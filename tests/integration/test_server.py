@@ -19,6 +19,9 @@ from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
 from hevems_cli.tracking import client, wait_recorded
 
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("server")
+
 HEV = [sys.executable, "-m", "hevems_cli.cli"]
 runner = CliRunner()
 
@@ -37,7 +40,7 @@ def tracking_server(tmp_path_factory):
 
 
 def _hev(args: list[str], cwd: Path, url: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, MLFLOW_TRACKING_URI=url, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    env = dict(os.environ, MLFLOW_TRACKING_URI=url, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
     return subprocess.run([*HEV, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 PACKAGES = ("hevems_cli", "pipelines", "hevems_dev")
 LAB = "hevems_dev"  # the repository-only package (docs/ARCHITECTURE.md, "Product and lab")
 CLI = "hevems_cli.cli"  # the top layer: the one library-side module allowed to import pipelines

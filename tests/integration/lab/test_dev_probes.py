@@ -29,7 +29,7 @@ from hevems_dev.probes import (
     startup_ab,
 )
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")

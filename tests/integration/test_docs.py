@@ -19,7 +19,7 @@ from hevems_dev.docs.producers import Made, demo_reading
 from hevems_dev.docs.registry import BLOCKS, FAST, Block
 from hevems_dev.docs.runs import Runs
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # ---- markers ----------------------------------------------------------------------------------------

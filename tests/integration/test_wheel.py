@@ -31,9 +31,10 @@ from hevems_cli.cycles import Cycle
 from hevems_cli.io import sha256_file
 from hevems_cli.paths import CONF_DIR, DATA_DIR
 
-pytestmark = pytest.mark.slow
+# one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("wheel")]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # what the build reads (pyproject.toml, setup.py, MANIFEST.in), and the lab (hevems_dev/) beside it as
 # in the checkout, so that only the package lists keep it out of the wheel; everything else stays behind
 SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "hevems_cli", "pipelines", "conf", "data",
