@@ -2,7 +2,7 @@
 
 The top layer: the one module outside `pipelines/` that imports it. Each command imports what it
 runs inside its own body, on purpose: with the stage layer and the pandas-backed library at module
-top, `hev --help` took 2.1 s instead of 0.46 s (measured; `python -X importtime`: pipelines.runner
+top, `hev --help` took 2.1 s instead of 0.46 s (measured; `python -X importtime`: hevems_pipelines.runner
 0.56 s (Hydra, pandas via hevems_cli.io), hevems_cli.catalog 0.73 s, mlflow 1.3 s, torch 1.5 s),
 and every command would pay for every other command's imports.
 """
@@ -47,7 +47,7 @@ class _Hev(typer.Typer):
         stage = None if args or kwargs else stage_argv(sys.argv[1:])
         if stage is None:
             return super().__call__(*args, **kwargs)
-        from pipelines.runner import run_hydra  # lazy: see the module docstring
+        from hevems_pipelines.runner import run_hydra  # lazy: see the module docstring
 
         run_hydra(*stage)
         sys.exit(0)
@@ -78,7 +78,7 @@ def _options(version: bool = typer.Option(False, "--version", is_eager=True, cal
 
 def _stage(name: str, help_text: str):
     def command(ctx: typer.Context) -> None:
-        from pipelines.runner import run_hydra  # lazy: see the module docstring
+        from hevems_pipelines.runner import run_hydra  # lazy: see the module docstring
 
         run_hydra(name, list(ctx.args))
 
@@ -95,7 +95,7 @@ _stage("train", "Train DDPG, expert-guided DDPG or DQL (Hydra sweeps with -m).")
 @app.command("eval", context_settings=HYDRA_ARGS,
              help="Evaluate trained policies, DP and the rule baseline on CYCLE; figures and Table 3.")
 def eval_(ctx: typer.Context) -> None:
-    from pipelines.runner import run_hydra  # lazy: see the module docstring
+    from hevems_pipelines.runner import run_hydra  # lazy: see the module docstring
 
     run_hydra("eval", _eval_args(list(ctx.args)))
 
@@ -234,7 +234,7 @@ def bench_convergence(json_path: str = typer.Option(None, "--json", help="also w
              help="The whole pipeline on the shipped data (ingest, DP, three agents, eval): the "
                   "comparison table. `hev demo --help` for its options.")
 def demo(ctx: typer.Context) -> None:
-    from pipelines import demo as demo_stage  # lazy: see the module docstring
+    from hevems_pipelines import demo as demo_stage  # lazy: see the module docstring
 
     raise typer.Exit(demo_stage.main(list(ctx.args)))
 
@@ -250,14 +250,14 @@ app.add_typer(experiment_app, name="experiment")
                              "peers; results.md/json and figures. Resumes when re-run. "
                              "`hev experiment reproduce --help` for its options.")
 def experiment_reproduce(ctx: typer.Context) -> None:
-    from pipelines import reproduce as reproduce_stage  # lazy: see the module docstring
+    from hevems_pipelines import reproduce as reproduce_stage  # lazy: see the module docstring
 
     raise typer.Exit(reproduce_stage.main(list(ctx.args)))
 
 
 @app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")
 def report(ctx: typer.Context) -> None:
-    from pipelines import report as report_stage  # lazy: see the module docstring
+    from hevems_pipelines import report as report_stage  # lazy: see the module docstring
 
     report_stage.cli(list(ctx.args))
 
@@ -267,7 +267,7 @@ def runs(repair: bool = typer.Option(False, "--repair", help="record the pending
                                      "runs KILLED")) -> None:
     """List background-tracked runs not in MLflow yet and MLflow runs still RUNNING; --repair
     records the journals whose recorder is gone and marks runs whose process is gone KILLED."""
-    from pipelines import runs as runs_stage  # lazy: see the module docstring
+    from hevems_pipelines import runs as runs_stage  # lazy: see the module docstring
 
     raise typer.Exit(runs_stage.main(repair))
 

@@ -2,7 +2,7 @@
 
 `hev STAGE ARGS...` -> `run_hydra(STAGE, ARGS)` -> `@hydra.main(config_name=STAGE)` ->
 `StageTask(STAGE)(cfg)`, which types the config, opens the MLflow run, calls
-`pipelines.STAGE.run(cfg, out_dir, run) -> summary`, writes `summary.json` atomically and logs it.
+`hevems_pipelines.STAGE.run(cfg, out_dir, run) -> summary`, writes `summary.json` atomically and logs it.
 
 - Bad input (`HevError`, an unusable output path, a config typo, also under `-m`): one line
   `hev STAGE: error: ...`, the run FAILED, exit code 2.
@@ -23,6 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import hydra
+from hevems_pipelines import hydra_internals
 from hydra import compose, initialize_config_dir, version
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
@@ -37,7 +38,6 @@ from hevems_cli.io import write_json_atomic
 from hevems_cli.paths import CONF_DIR
 from hevems_cli.tracking import liveness
 from hevems_cli.tracking.sweep import JOB_STATUS, SweepOutcome  # conf/hydra/default.yaml names it here
-from pipelines import hydra_internals
 
 log = logging.getLogger("hev")
 EXIT_BAD_INPUT = 2
@@ -113,7 +113,7 @@ class StageTask:
 
     def _run(self, cfg: DictConfig, out_dir: Path, sweep_dir: Path | None) -> dict:
         typed = self.typed if self.typed is not None else OmegaConf.to_object(cfg)
-        module = importlib.import_module(f"pipelines.{self.stage}")
+        module = importlib.import_module(f"hevems_pipelines.{self.stage}")
         t0 = time.perf_counter()
         with tracking.stage_run(self.stage, cfg, out_dir, sweep_dir) as run:
             summary = dict(module.run(typed, out_dir, run))
@@ -312,7 +312,7 @@ def run_hydra(stage: str, args: list[str]) -> None:
 def run_single(stage: str, overrides: list[str]) -> bool:
     """One job, the config composed ONCE (what `Hydra.run` does, without `@hydra.main`'s run-mode
     probe and our separate check composition: each costs ~0.1 s of a 1.5 s `hev dp`), through
-    Hydra's private API (`pipelines.hydra_internals`). False, with nothing run, when an override
+    Hydra's private API (`hevems_pipelines.hydra_internals`). False, with nothing run, when an override
     sets `hydra.mode`: the caller then goes through `@hydra.main`."""
     if any(o.lstrip("+~").startswith("hydra.mode") for o in overrides):
         return False

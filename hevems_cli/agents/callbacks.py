@@ -1,5 +1,5 @@
 """What runs between rounds of the training loop: greedy evaluation, the progress bar and
-checkpoints (MLflow metric logging is the stage's: `pipelines.train.MetricLogging`)."""
+checkpoints (MLflow metric logging is the stage's: `hevems_pipelines.train.MetricLogging`)."""
 
 from __future__ import annotations
 

@@ -8,7 +8,7 @@
    the caller's (the stage adds checkpoints and MLflow metrics);
 5. the deployed policy's rollouts and the summary (`agents.results`).
 
-Nothing is written here: `pipelines.train` writes the policy, curve, trajectories and plots.
+Nothing is written here: `hevems_pipelines.train` writes the policy, curve, trajectories and plots.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
   (`tracking.stage_run` reads the parent's id from `PARENT_FILE` in the sweep folder). A job that
   raises is marked FAILED and the sweep goes on; one interrupted by SIGTERM/SIGINT is KILLED.
 - `SweepOutcome`, after it: counts the jobs whose `job_status.json` (written by the stage runner
-  for every job) is not FINISHED; `pipelines.runner.run_hydra` exits 1 when any failed.
+  for every job) is not FINISHED; `hevems_pipelines.runner.run_hydra` exits 1 when any failed.
 - A sweep that never reaches `on_multirun_end` (a job process killed, the launcher interrupted):
   `close_abandoned_sweep` marks its orphaned children KILLED and the parent with the sweep's
   status; `finish_parent` closes the parent of an interrupted in-process job.

@@ -23,7 +23,7 @@ def register(name: str, factory, colour: str = "tab:green") -> None:
 
 def eval_cycles(cycles: list[str], out: Path) -> None:
     """`hev eval` (tracking off, no figures) on each cycle, into out/<cycle name>/."""
-    from pipelines.runner import run_hydra
+    from hevems_pipelines.runner import run_hydra
 
     for cyc in cycles:
         print("==", cyc, flush=True)

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from hevems_pipelines import runs as runs_stage
+from hevems_pipelines.runner import interruptible, sweep_variants
 
 from hevems_cli import tracking
 from hevems_cli.configs import compose_typed
 from hevems_cli.errors import HevError, StageInterrupted
-from pipelines import runs as runs_stage
-from pipelines.runner import interruptible, sweep_variants
 
 NO_TRACKING = "tracking.enabled=false"
 
@@ -85,14 +85,14 @@ def test_stage_interrupted_is_not_swallowed_by_except_exception():
 
 SELF_KILLING_STAGE = """
 import os, signal, sys, time
-import pipelines.simulate as stage
+import hevems_pipelines.simulate as stage
 
 def run(cfg, out_dir, run):
     os.kill(os.getpid(), signal.{sig})
     time.sleep(60)
     raise AssertionError("not interrupted")
 
-stage.run = run  # the runner imports pipelines.simulate by name: it gets this one
+stage.run = run  # the runner imports hevems_pipelines.simulate by name: it gets this one
 from hevems_cli.cli import app
 sys.argv = ["hev", "simulate", "plots=false", "hydra.run.dir=run"]
 app()
@@ -329,7 +329,7 @@ def test_a_sweep_summary_is_json_for_each_finished_job(workdir):
 
 STORE_DIES_MID_RUN = """
 import sys
-import pipelines.simulate as stage
+import hevems_pipelines.simulate as stage
 
 def run(cfg, out_dir, run):
     (out_dir / "partial.txt").write_text("kept")

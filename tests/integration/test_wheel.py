@@ -37,7 +37,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("wheel")]
 ROOT = Path(__file__).resolve().parents[2]
 # what the build reads (pyproject.toml, setup.py, MANIFEST.in), and the lab (hevems_dev/) beside it as
 # in the checkout, so that only the package lists keep it out of the wheel; everything else stays behind
-SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "hevems_cli", "pipelines", "conf", "data",
+SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "LICENSE", "hevems_cli", "pipelines", "conf", "data",
            "hevems_dev")
 BUILD_LITTER = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc", "*.egg-info")
 SHIPPED_PREFIX = "hevems_cli/_shipped/"
@@ -102,7 +102,10 @@ def test_wheel_carries_conf_and_data(wheel):
     shipped = {n[len(SHIPPED_PREFIX):]: hashlib.sha256(zf.read(n)).hexdigest()
                for n in names if n.startswith(SHIPPED_PREFIX)}
     assert shipped == _checkout_files(CONF_DIR) | _checkout_files(DATA_DIR)
-    assert "hevems_cli/cli.py" in names and "pipelines/demo.py" in names
+    assert "hevems_cli/cli.py" in names and "hevems_pipelines/demo.py" in names
+    # the stage layer under the project's own name: a top-level `pipelines` would clash with PyPI's
+    tops = {n.split("/")[0] for n in names if "/" in n and ".dist-info/" not in n}
+    assert tops == {"hevems_cli", "hevems_pipelines"}, tops
     assert not any(n.startswith("hydra_plugins/") for n in names)
 
 
@@ -118,6 +121,9 @@ def test_wheel_holds_the_product_not_the_lab(wheel):
 def test_wheel_metadata(wheel):
     meta = zipfile.ZipFile(wheel).read(f"hevems-{__version__}.dist-info/METADATA").decode()
     assert "License-Expression: Apache-2.0" in meta
+    assert "License-File: LICENSE" in meta
+    licence = zipfile.ZipFile(wheel).read(f"hevems-{__version__}.dist-info/licenses/LICENSE").decode()
+    assert licence == (ROOT / "LICENSE").read_text() and "Apache License" in licence
     assert "Requires-Python: >=3.11" in meta
     for extra in ("dev", "cluster", "peers"):
         assert f"Provides-Extra: {extra}" in meta

@@ -19,11 +19,12 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-PACKAGES = ("hevems_cli", "pipelines", "hevems_dev")
+# folder in the repository -> the package it is installed as (setup.py maps pipelines/ to hevems_pipelines)
+PACKAGES = {"hevems_cli": "hevems_cli", "pipelines": "hevems_pipelines", "hevems_dev": "hevems_dev"}
 LAB = "hevems_dev"  # the repository-only package (docs/ARCHITECTURE.md, "Product and lab")
-CLI = "hevems_cli.cli"  # the top layer: the one library-side module allowed to import pipelines
+CLI = "hevems_cli.cli"  # the top layer: the one library-side module allowed to import hevems_pipelines
 TRACKING = "hevems_cli.tracking.store"
-HYDRA_INTERNALS = "pipelines.hydra_internals"
+HYDRA_INTERNALS = "hevems_pipelines.hydra_internals"
 HYDRA_PRIVATE = "hydra._internal"
 MAX_FUNCTION_LINES = 80
 NUMBA_DECORATORS = {"njit", "jit", "vectorize", "guvectorize", "stencil"}
@@ -31,6 +32,7 @@ NUMBA_DECORATORS = {"njit", "jit", "vectorize", "guvectorize", "stencil"}
 
 def module_name(path: Path) -> str:
     parts = list(path.relative_to(REPO).with_suffix("").parts)
+    parts[0] = PACKAGES.get(parts[0], parts[0])
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
@@ -96,7 +98,7 @@ def imported_names(module: str, tree: ast.AST) -> list[tuple[int, str]]:
 
 
 def _names_pipelines(name: str) -> bool:
-    return name == "pipelines" or name.startswith("pipelines.")
+    return name == "hevems_pipelines" or name.startswith("hevems_pipelines.")
 
 
 def test_no_library_module_imports_the_stage_layer():
@@ -259,7 +261,7 @@ def test_hydra_internals_is_the_only_user_of_hydras_private_api():
     ("import hydra", False),
 ])
 def test_the_hydra_scan_sees_every_use(text, expected):
-    assert bool(hydra_private_uses("pipelines.x", ast.parse(text))) is expected
+    assert bool(hydra_private_uses("hevems_pipelines.x", ast.parse(text))) is expected
 
 
 def _is_numba_kernel(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
@@ -293,13 +295,14 @@ def test_no_function_longer_than_80_lines():
 
 
 @pytest.mark.parametrize("text, expected", [
-    ("import pipelines.dp", True),
-    ("from pipelines import runner", True),
-    ("from pipelines.runner import run_hydra", True),
-    ("import importlib\nimportlib.import_module('pipelines.dp')", True),
-    ("import importlib\nimportlib.import_module(f'pipelines.{stage}')", True),
-    ("__import__('pipelines')", True),
-    ("import pipelinesx", False),
+    ("import hevems_pipelines.dp", True),
+    ("from hevems_pipelines import runner", True),
+    ("from hevems_pipelines.runner import run_hydra", True),
+    ("import importlib\nimportlib.import_module('hevems_pipelines.dp')", True),
+    ("import importlib\nimportlib.import_module(f'hevems_pipelines.{stage}')", True),
+    ("__import__('hevems_pipelines')", True),
+    ("import hevems_pipelinesx", False),
+    ("import pipelines", False),
     ("from hevems_cli import tracking", False),
 ])
 def test_the_import_scan_sees_every_import_form(text, expected):

@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import hydra
 import pytest
-
-from pipelines import hydra_internals as H
+from hevems_pipelines import hydra_internals as H
 
 
 def test_the_installed_hydra_has_every_internal_we_use():
