@@ -23,7 +23,7 @@ import copy
 import numpy as np
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
+from torch.nn import functional
 
 from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition, is_guided, linear_epsilon
@@ -38,7 +38,7 @@ def td_loss(td: torch.Tensor, w: torch.Tensor, kind: CriticLoss = CriticLoss.mse
     """The critic's loss of its TD errors, importance-weighted: squared error (`mse`) or the Huber
     loss with delta 1 (`huber`, as Stable-Baselines3's DQN)."""
     if kind == CriticLoss.huber:
-        return (w * F.huber_loss(td, torch.zeros_like(td), reduction="none", delta=1.0)).mean()
+        return (w * functional.huber_loss(td, torch.zeros_like(td), reduction="none", delta=1.0)).mean()
     return (w * td.pow(2)).mean()
 
 

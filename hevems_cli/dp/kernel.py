@@ -45,7 +45,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np  # noqa: E402
 from numba import njit, prange  # noqa: E402
 
-from hevems_cli.model import powertrain as K  # noqa: E402
+from hevems_cli.model import powertrain  # noqa: E402
 
 # interpolation positions within SNAP (in grid cells) of a grid point are taken as that point:
 # a transition that lands on a grid point up to rounding must not pick up an infinite neighbour
@@ -231,7 +231,7 @@ def _step_cap(pt, jn, jk, soc, i0, i1, fuel0, dsoc0, soc_ref, delta, s0, ds, kn)
         nxt, ok = constant_transition(soc[i], dsoc0, True, smin, smax)
         if not ok:
             continue
-        c = K.stage_cost(fuel0, nxt, soc_ref, delta) + interp_ctg(jn, s0, ds, nxt, kn[KL], kn[JKL], kn[KU],
+        c = powertrain.stage_cost(fuel0, nxt, soc_ref, delta) + interp_ctg(jn, s0, ds, nxt, kn[KL], kn[JKL], kn[KU],
                                                                     kn[JKU])
         if c < jk[i]:
             jk[i] = c
@@ -243,9 +243,9 @@ def _step_general(pt, jn, jk, soc, i0, i1, fuel_row, pb_row, idx, dt, braking, s
     for p in range(idx.shape[0]):
         j = idx[p]
         for i in range(i0, i1):
-            nxt, ok = K.battery_step(pt, pb_row[j], soc[i], dt, braking)
+            nxt, ok = powertrain.battery_step(pt, pb_row[j], soc[i], dt, braking)
             if ok:
-                c = K.stage_cost(fuel_row[j], nxt, soc_ref, delta) + interp_ctg(jn, s0, ds, nxt, kn[KL], kn[JKL],
+                c = powertrain.stage_cost(fuel_row[j], nxt, soc_ref, delta) + interp_ctg(jn, s0, ds, nxt, kn[KL], kn[JKL],
                                                                                  kn[KU], kn[JKU])
                 if c < jk[i]:
                     jk[i] = c
@@ -257,7 +257,7 @@ def _step_general(pt, jn, jk, soc, i0, i1, fuel_row, pb_row, idx, dt, braking, s
 @njit(cache=True)
 def _next_soc(pt, x, k, j, pb, dsoc, dt, braking, soc_dependent):
     if soc_dependent:
-        return K.battery_step(pt, pb[k, j], x, dt[k], braking[k])
+        return powertrain.battery_step(pt, pb[k, j], x, dt[k], braking[k])
     return constant_transition(x, dsoc[k, j], braking[k], pt.soc_min, pt.soc_max)
 
 
@@ -269,7 +269,7 @@ def value_at(pt, x, k, jn, kn, fuel, pb, dsoc, dt, braking, idx, soc_ref, delta,
         j = idx[p]
         nxt, ok = _next_soc(pt, x, k, j, pb, dsoc, dt, braking, soc_dependent)
         if ok:
-            c = K.stage_cost(fuel[k, j], nxt, soc_ref, delta) + interp_ctg(jn, s0, ds, nxt, kn[KL], kn[JKL],
+            c = powertrain.stage_cost(fuel[k, j], nxt, soc_ref, delta) + interp_ctg(jn, s0, ds, nxt, kn[KL], kn[JKL],
                                                                             kn[KU], kn[JKU])
             if c < best:
                 best = c
@@ -470,7 +470,7 @@ def forward_numba(pt, J, knots, soc_init, s0, ds, fuel, pb, dsoc, dt, braking, a
                 continue
             j = act_idx[p]
             nxt = nxts[p - a0]
-            c = K.stage_cost(fuel[k, j], nxt, soc_ref, delta) + interp_ctg(jrow, s0, ds, nxt, kn[KL], kn[JKL],
+            c = powertrain.stage_cost(fuel[k, j], nxt, soc_ref, delta) + interp_ctg(jrow, s0, ds, nxt, kn[KL], kn[JKL],
                                                                             kn[KU], kn[JKU])
             if c < best:
                 best = c
@@ -486,7 +486,7 @@ def forward_numba(pt, J, knots, soc_init, s0, ds, fuel, pb, dsoc, dt, braking, a
                 j = act_idx[p]
                 nxt = nxts[p - a0]
                 d = _distance_to_finite(jrow, s0, ds, nxt)
-                c = K.stage_cost(fuel[k, j], nxt, soc_ref, delta)
+                c = powertrain.stage_cost(fuel[k, j], nxt, soc_ref, delta)
                 if d < best_d or (d == best_d and c < best_c):
                     best_d = d
                     best_c = c

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from hevems_cli.io import atomic_write, write_json_atomic
-from hevems_cli.reproduce import figures as RF
+from hevems_cli.reproduce import figures as reproduce_figures
 from hevems_cli.reproduce import plan as reproduce_plan
 from hevems_cli.reproduce.collect import collect
 
@@ -254,11 +254,11 @@ def write_figures(res: dict, rows_by_cycle: dict, out: Path) -> list[Path]:
     figs: list[Path] = []
     for cyc, rows in rows_by_cycle.items():
         if cyc == res["table3_cycle"]:  # Fig. 9/10: the unseen cycle
-            figs += RF.trajectory_figures(rows, cyc, fig_dir, "fig9_10", _powertrain(cyc))
+            figs += reproduce_figures.trajectory_figures(rows, cyc, fig_dir, "fig9_10", _powertrain(cyc))
         elif cyc == "udds":  # Fig. 4/5
-            figs += RF.trajectory_figures(rows, cyc, fig_dir, "fig4_5")
-    figs.append(RF.reward_band_figure(res["train_runs"], fig_dir / "fig7_8_rewards.png"))
-    mt = RF.multi_trip_figure(res["multi_trip"], fig_dir / "multi_trip_pct_of_dp.png")
+            figs += reproduce_figures.trajectory_figures(rows, cyc, fig_dir, "fig4_5")
+    figs.append(reproduce_figures.reward_band_figure(res["train_runs"], fig_dir / "fig7_8_rewards.png"))
+    mt = reproduce_figures.multi_trip_figure(res["multi_trip"], fig_dir / "multi_trip_pct_of_dp.png")
     if mt is not None:
         figs.append(mt)
     return figs

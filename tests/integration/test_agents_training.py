@@ -23,7 +23,7 @@ from hevems_cli.configs.train import (
 )
 from hevems_cli.cycles import Cycle
 from hevems_cli.env import TrainingSet
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
 
@@ -40,18 +40,18 @@ def _all_sequences(pt, vbar, force, pd, dt, levels, soc0, soc_ref, delta):
     """Cost of every sequence of `levels` (no projection: the problem is built so that all are
     feasible; a sequence that is not is reported as +inf)."""
     n, m = vbar.shape[0], levels.shape[0]
-    out = np.zeros(K.SPLIT_FIELDS)
+    out = np.zeros(powertrain.SPLIT_FIELDS)
     costs = np.empty(m ** n)
     for code in range(m ** n):
         c, soc, cost = code, soc0, 0.0
         for k in range(n):
             j = c % m
             c //= m
-            ok, nxt, fuel = K.step_outcome(pt, vbar[k], force[k], pd[k], dt[k], levels[j], soc, out)
+            ok, nxt, fuel = powertrain.step_outcome(pt, vbar[k], force[k], pd[k], dt[k], levels[j], soc, out)
             if not ok:
                 cost = np.inf
                 break
-            cost += K.stage_cost(fuel, nxt, soc_ref, delta)
+            cost += powertrain.stage_cost(fuel, nxt, soc_ref, delta)
             soc = nxt
         costs[code] = cost
     return costs

@@ -24,7 +24,7 @@ from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.problem import Terminal, make_terminal
 from hevems_cli.dp.solver import Solver
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import prepare_steps
 
 PE_W = (0.0, 10000.0, 20000.0, 30000.0)
@@ -43,12 +43,12 @@ def _slice(steps, k0, n):
 def tiny(pt):
     """The first 6-step window of UDDS with one braking step and >= 3 feasible powers elsewhere."""
     steps = prepare_steps(pt, Cycle.standard("udds"))
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     for k0 in range(steps.n - N_STEPS):
         w = _slice(steps, k0, N_STEPS)
         braking = int(np.sum(w.p_demand_w <= 0.0))
         rich = all(
-            sum(K.step_outcome(pt, w.vbar_mps[k], w.force_n[k], w.p_demand_w[k], w.dt_s[k], pe, SOC0, out)[0]
+            sum(powertrain.step_outcome(pt, w.vbar_mps[k], w.force_n[k], w.p_demand_w[k], w.dt_s[k], pe, SOC0, out)[0]
                 for pe in PE_W) >= 3
             for k in range(N_STEPS) if w.p_demand_w[k] > 0.0
         )
@@ -65,7 +65,7 @@ class Enumerated:
 
 def enumerate_sequences(pt, steps, soc_ref, delta) -> Enumerated:
     """Depth-first over all 4^N sequences, prefixes shared; infeasible prefixes are cut."""
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     costs, finals = [], []
 
     def walk(k, soc, cost):
@@ -74,10 +74,10 @@ def enumerate_sequences(pt, steps, soc_ref, delta) -> Enumerated:
             finals.append(soc)
             return
         for pe in PE_W:
-            ok, nxt, fuel = K.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
+            ok, nxt, fuel = powertrain.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
                                            steps.dt_s[k], pe, soc, out)
             if ok:
-                walk(k + 1, nxt, cost + K.stage_cost(fuel, nxt, soc_ref, delta))
+                walk(k + 1, nxt, cost + powertrain.stage_cost(fuel, nxt, soc_ref, delta))
 
     walk(0, SOC0, 0.0)
     return Enumerated(np.array(costs), np.array(finals))
@@ -135,13 +135,13 @@ def _interp_bound(pt, steps, delta, h):
     its cost-to-go, so the trajectory loses at most 2 sum_k sum_{t>=k} eps_t.
     Returns (that bound, sum_t eps_t: the bound on the error of the predicted J_0(SoC_0)).
     """
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     spread = 0.0
     for k in range(steps.n):
-        d = [K.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], steps.dt_s[k], pe,
+        d = [powertrain.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], steps.dt_s[k], pe,
                             SOC0, out)[1] - SOC0
              for pe in PE_W
-             if K.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], steps.dt_s[k], pe,
+             if powertrain.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], steps.dt_s[k], pe,
                                SOC0, out)[0]]
         spread = max(spread, max(d) - min(d))
     n = steps.n
@@ -227,12 +227,12 @@ def test_braking_step_in_window_collapses_to_one_action(pt, tiny):
 
 def test_sequence_count_matches_itertools(pt, tiny):
     """The depth-first enumeration visits exactly the feasible members of itertools.product."""
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     count = 0
     for seq in itertools.product(PE_W, repeat=N_STEPS):
         soc, ok = SOC0, True
         for k, pe in enumerate(seq):
-            ok, soc, _ = K.step_outcome(pt, tiny.vbar_mps[k], tiny.force_n[k], tiny.p_demand_w[k], tiny.dt_s[k],
+            ok, soc, _ = powertrain.step_outcome(pt, tiny.vbar_mps[k], tiny.force_n[k], tiny.p_demand_w[k], tiny.dt_s[k],
                                         pe, soc, out)
             if not ok:
                 break

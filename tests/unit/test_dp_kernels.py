@@ -17,7 +17,7 @@ from hevems_cli.dp.problem import make_terminal
 from hevems_cli.dp.reference import interp_ctg_numpy
 from hevems_cli.dp.solver import Solver
 from hevems_cli.errors import HevError
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import evaluate_actions, prepare_steps, step_table
 from hevems_cli.model.build import build_powertrain
 
@@ -66,7 +66,7 @@ def _transitions_agree(pt, pb, dsoc, dt, braking, socs):
     for k in range(pb.shape[0]):
         for j in range(pb.shape[1]):
             for s in socs:
-                ref = K.battery_step(pt, pb[k, j], s, dt[k], braking[k])
+                ref = powertrain.battery_step(pt, pb[k, j], s, dt[k], braking[k])
                 got = constant_transition(s, dsoc[k, j], braking[k], pt.soc_min, pt.soc_max)
                 if ref[0] != got[0] or ref[1] != got[1]:
                     return -1, 0
@@ -107,18 +107,18 @@ def test_forward_pass_reminimises_at_actual_soc(pt, udds):
     solver = Solver(pt, steps, problem, FAST)
     res = solver.solve(make_terminal(FAST, problem), keep_value=True)
     g, t = solver.grid, solver.tables
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     off_grid = 0
     for k in range(steps.n):
         soc = res.soc[k]
         off_grid += abs((soc - g.soc0) / g.dsoc - round((soc - g.soc0) / g.dsoc)) > 1e-6
         costs = []
         for j in t.act_idx[t.act_ptr[k]:t.act_ptr[k + 1]]:
-            ok, nxt, fuel = K.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
+            ok, nxt, fuel = powertrain.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
                                            steps.dt_s[k], g.pe_w[j], soc, out)
             if ok:
                 jn = interp_ctg_numpy(res.value[k + 1], g.soc0, g.dsoc, np.array([nxt]), res.knots[k + 1])[0]
-                costs.append((K.stage_cost(fuel, nxt, problem.soc_ref, problem.delta) + jn, g.pe_w[j]))
+                costs.append((powertrain.stage_cost(fuel, nxt, problem.soc_ref, problem.delta) + jn, g.pe_w[j]))
         best = min(c for c, _ in costs)
         chosen = [c for c, p in costs if p == res.pe_w[k]]
         assert chosen and chosen[0] <= best + 1e-9

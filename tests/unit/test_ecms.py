@@ -28,7 +28,7 @@ from hevems_cli.controllers.ecms import (
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp import fuel_vs_final_soc, tradeoff_slope
 from hevems_cli.errors import HevError
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
 from hevems_cli.model.equivalence_factor import kinetic_soc_per_m2ps2
@@ -110,11 +110,11 @@ def test_ecms_never_beats_dp(pt, cycle, k_p):
 
 
 def _brute_force(pt, k, steps, soc, lam, grid_w, hard, soc_low, soc_high):
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     best, best_j, kept, kept_j = -1.0, math.inf, -1.0, math.inf
     n = int(math.ceil(pt.pe_max_w / grid_w - 1e-9))
     for pe in [min(i * grid_w, pt.pe_max_w) for i in range(n + 1)]:
-        ok, nxt, fuel = K.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
+        ok, nxt, fuel = powertrain.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
                                        steps.dt_s[k], pe, soc, out)
         if ok:
             j = fuel - lam * (nxt - soc)
@@ -131,7 +131,7 @@ def test_chosen_power_is_the_brute_force_argmin(pt, grid_w, hard):
     steps = _steps(pt, "wltc_class3b")
     rng = np.random.default_rng(7)
     traction = np.flatnonzero(steps.p_demand_w > 0)
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     for k in rng.choice(traction, 40, replace=False):
         soc = float(rng.uniform(0.45, 0.75))
         lam = float(rng.uniform(0.0, 900.0))
@@ -178,7 +178,7 @@ def test_kinetic_fraction_lowers_the_price_by_kp_times_the_kinetic_charge(pt):
     kin = replace(base, kinetic_fraction=0.6)
     plain, antic = (ecms_policy(c, pt, steps, ProblemConfig()) for c in (base, kin))
     c = kinetic_soc_per_m2ps2(pt)
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     lower = 0
     for k in np.flatnonzero(steps.p_demand_w > 0):
         soc = 0.6

@@ -13,7 +13,7 @@ from hevems_cli.cycles import Cycle
 from hevems_cli.env import HevEnv, ShapedEnv, TrainingSet, VecEnv, obs_spec, run_open_loop, shape
 from hevems_cli.env.shaping import shaped_reward
 from hevems_cli.errors import HevError
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import powertrain
 from hevems_cli.model.api import PROJECTION_GRID_W, evaluate_actions, prepare_steps, rollout
 
 PROBLEM = ProblemConfig()
@@ -35,7 +35,7 @@ def test_one_step_equals_the_model_kernels_for_the_same_action(pt, two_cycles):
     rng = np.random.default_rng(1)
     env.reset(np.array([0, 1]))
     soc = env.soc.copy()
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     checked = 0
     for _ in range(200):
         idx = env.step_index()
@@ -43,12 +43,12 @@ def test_one_step_equals_the_model_kernels_for_the_same_action(pt, two_cycles):
         _, reward, _, applied, fuel = env.step(req)
         for b in range(2):
             i = idx[b]
-            a = K.project_action(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], req[b], soc[b],
+            a = powertrain.project_action(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], req[b], soc[b],
                                  PROJECTION_GRID_W, out)
-            ok, nxt, f = K.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], a, soc[b], out)
+            ok, nxt, f = powertrain.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], a, soc[b], out)
             assert ok and applied[b] == a
             assert fuel[b] == f and env.soc[b] == nxt
-            assert reward[b] == -K.stage_cost(f, nxt, PROBLEM.soc_ref, PROBLEM.delta) / 2.0
+            assert reward[b] == -powertrain.stage_cost(f, nxt, PROBLEM.soc_ref, PROBLEM.delta) / 2.0
             checked += 1
         soc = env.soc.copy()
     assert checked == 400
@@ -57,16 +57,16 @@ def test_one_step_equals_the_model_kernels_for_the_same_action(pt, two_cycles):
 def test_projected_actions_are_feasible_and_feasible_ones_untouched(pt, two_cycles):
     data = TrainingSet.from_steps(two_cycles[:1])
     env = VecEnv(pt, data, _spec(), PROBLEM, 1)
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     rng = np.random.default_rng(2)
     env.reset(np.array([0]))
     moved = 0
     while env.active.any():
         i, soc = env.step_index()[0], env.soc[0]
         req = rng.uniform(0.0, pt.pe_max_w)
-        feasible_as_asked, _, _ = K.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], req, soc, out)
+        feasible_as_asked, _, _ = powertrain.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], req, soc, out)
         _, _, _, applied, _ = env.step(np.array([req]))
-        ok, _, _ = K.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], applied[0], soc, out)
+        ok, _, _ = powertrain.step_outcome(pt, data.vbar[i], data.force[i], data.pd[i], data.dt[i], applied[0], soc, out)
         assert ok  # whatever was asked, the applied action is feasible
         if feasible_as_asked and data.pd[i] > 0:
             assert applied[0] == req

@@ -150,18 +150,18 @@ def test_a_saved_equivalence_policy_needs_the_powertrain_and_decides_like_the_en
 
 
 def test_an_exported_equivalence_policy_outputs_its_action_and_says_how_to_use_it(pt, tmp_path):
-    from hevems_cli import export as E
+    from hevems_cli import export
 
     spec = obs_spec(ENV, PROBLEM.soc_ref)
     agent = TD3(DDPGConfig(hidden=[8]), spec.dim, pt.pe_max_w, 1, equivalence=True)
     save_policy(tmp_path / "policy", agent, "ddpg", [8], spec, {}, action_meta(ENV, pt))
     policy = load_policy(tmp_path / "policy")
-    m = E.export_policy(policy, tmp_path / "out", onnx=False)
+    m = export.export_policy(policy, tmp_path / "out", onnx=False)
     assert m["output"]["name"] == "equivalence_action" and m["output"]["unit"] == "1"
     assert m["output"]["lambda0_g_per_soc"] == pytest.approx(action_meta(ENV, pt)["lambda0_g_per_soc"])
-    ts = E.load_torchscript(tmp_path / "out" / "policy.torchscript.pt")
-    x = E.probe_features(list(spec.features), 16).astype(np.float32)
-    y = E.eager_w(ts, x)
+    ts = export.load_torchscript(tmp_path / "out" / "policy.torchscript.pt")
+    x = export.probe_features(list(spec.features), 16).astype(np.float32)
+    y = export.eager_w(ts, x)
     obs = (x.astype(np.float64) - spec.centre) / spec.scale
     expected = [policy._amap.to_action(float(u)) for u in agent.greedy_unit(obs)]
     assert np.all(np.abs(y) <= 1.0) and np.allclose(y, expected, atol=1e-5)

@@ -14,7 +14,7 @@ from hevems_cli.configs.simulate import RuleControllerConfig
 from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.soc_correction import DPReference, FuelSocCurve
-from hevems_cli.evaluation import figures as F
+from hevems_cli.evaluation import figures as eval_figures
 from hevems_cli.evaluation.report import markdown, text_table
 from hevems_cli.evaluation.scoring import add_pct_of_dp, score
 from hevems_cli.model.api import prepare_steps, rollout
@@ -48,31 +48,31 @@ def tiny():
 
 def test_every_figure_is_a_png_of_the_intended_size(tiny, tmp_path):
     pt, steps, tr = tiny
-    assert_png(F.soc_figure(tr, tmp_path / "soc.png", "tiny"), 9, 3.8)
-    assert_png(F.power_split_figure("ddpg_expert", tr["ddpg_expert"], tr["dp"], tmp_path / "ps.png", "tiny"), 9, 5.5)
+    assert_png(eval_figures.soc_figure(tr, tmp_path / "soc.png", "tiny"), 9, 3.8)
+    assert_png(eval_figures.power_split_figure("ddpg_expert", tr["ddpg_expert"], tr["dp"], tmp_path / "ps.png", "tiny"), 9, 5.5)
     ep = np.arange(1, 41)
     curves = {"ddpg_expert": (ep, -500.0 + 5 * ep), "dql": (ep[:2], np.array([-900.0, -800.0]))}
-    assert_png(F.reward_figure(curves, tmp_path / "rewards.png"), 11, 4.2)
-    assert_png(F.operating_points_figure(pt, tr, tmp_path / "op.png", "tiny"), 3 * 4.6, 3.8)
+    assert_png(eval_figures.reward_figure(curves, tmp_path / "rewards.png"), 11, 4.2)
+    assert_png(eval_figures.operating_points_figure(pt, tr, tmp_path / "op.png", "tiny"), 3 * 4.6, 3.8)
     s = np.linspace(0.58, 0.62, 5)
     corr = DPReference("tiny", 40.0, 0.6, 0.6, 456.0, FuelSocCurve.from_points(s, 40.0 + 373.0 * (s - 0.6)))
     methods = {n: score(df, steps.distance_m, 0.74, corr, kind="x") for n, df in tr.items()}
-    assert_png(F.correction_figure(corr, methods, tmp_path / "corr.png", "tiny"), 8, 4.4)
+    assert_png(eval_figures.correction_figure(corr, methods, tmp_path / "corr.png", "tiny"), 8, 4.4)
 
 
 def test_operating_line_and_torque_curve_come_from_the_model(tiny):
     pt, _, _ = tiny
-    w, t = F.operating_line(pt)
+    w, t = eval_figures.operating_line(pt)
     # every point of the line delivers its power (P = T * w) at a torque the engine can give
     p = pt.line_p0 + pt.line_dp * np.arange(len(pt.line_speed_radps))
     assert np.allclose(w * t, p[p > 0])
-    wm, tm = F.max_torque_curve(pt)
+    wm, tm = eval_figures.max_torque_curve(pt)
     assert np.all(t <= np.interp(w, wm, tm) + 1e-6)
     assert w.min() >= pt.we_min_radps - 1e-9 and w.max() <= pt.we_max_radps + 1e-9
 
 
 def test_moving_average_by_hand():
-    assert np.allclose(F.moving_average(np.array([1.0, 2.0, 3.0, 4.0]), 2), [1.0, 1.5, 2.5, 3.5])
+    assert np.allclose(eval_figures.moving_average(np.array([1.0, 2.0, 3.0, 4.0]), 2), [1.0, 1.5, 2.5, 3.5])
 
 
 def test_report_embeds_existing_figures_and_the_table(tiny, tmp_path):
@@ -83,7 +83,7 @@ def test_report_embeds_existing_figures_and_the_table(tiny, tmp_path):
                for n, df in tr.items()}
     methods["ddpg_expert"].update({"train_wall_s": 7200.0, "episodes": 12, "train_cycle": "cycle1"})
     add_pct_of_dp(methods)
-    F.soc_figure(tr, tmp_path / "soc.png", "tiny")
+    eval_figures.soc_figure(tr, tmp_path / "soc.png", "tiny")
     summary = {"cycle": "tiny", "steps": steps.n, "distance_km": steps.distance_m / 1000, "soc_initial": 0.6,
                "methods": methods, "figures": ["soc.png", "rewards.png"],
                "correction": {"dp_g_per_soc": 373.0, "equiv_g_per_soc": 456.0, "eta": 0.3}}

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hevems_cli import metrics as M
+from hevems_cli import metrics
 from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.dp.soc_correction import DPReference, FuelSocCurve, vehicle_g_per_soc
 from hevems_cli.errors import HevError
@@ -169,9 +169,9 @@ def test_timed_policy_records_each_call():
 
 def test_fuel_units_by_hand():
     # 740 g of 0.74 kg/L petrol is one litre; 74 g over 2 km is 0.1 L / 2 km = 5 L/100 km
-    assert M.fuel_g_to_l(740.0, 0.74) == pytest.approx(1.0)
-    assert M.fuel_l_to_g(M.fuel_g_to_l(123.4, 0.74), 0.74) == pytest.approx(123.4)
-    assert M.l_per_100km(74.0, 2.0, 0.74) == pytest.approx(5.0)
+    assert metrics.fuel_g_to_l(740.0, 0.74) == pytest.approx(1.0)
+    assert metrics.fuel_l_to_g(metrics.fuel_g_to_l(123.4, 0.74), 0.74) == pytest.approx(123.4)
+    assert metrics.l_per_100km(74.0, 2.0, 0.74) == pytest.approx(5.0)
     # US MPG: 100 km = 62.137 mi, 5 L = 1.3209 gal -> 47.04 mpg
-    assert M.mpg(5.0) == pytest.approx((100.0 / 1.609344) / (5.0 / 3.785411784), rel=1e-5)
-    assert M.mpg(0.0) == float("inf") and np.isnan(M.l_per_100km(1.0, 0.0, 0.74))
+    assert metrics.mpg(5.0) == pytest.approx((100.0 / 1.609344) / (5.0 / 3.785411784), rel=1e-5)
+    assert metrics.mpg(0.0) == float("inf") and np.isnan(metrics.l_per_100km(1.0, 0.0, 0.74))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from hevems_cli import export as E
+from hevems_cli import export
 from hevems_cli.agents.networks import Actor, QNetwork
 from hevems_cli.agents.policy import Policy
 from hevems_cli.configs.common import VehicleConfig
@@ -58,27 +58,27 @@ def steps():
 @pytest.mark.parametrize("kind", ["actor", "actor-sliver", "q"])
 def test_exported_formats_agree_with_the_eager_policy(kind, steps, tmp_path):
     policy = make_policy(kind)
-    manifest = E.export_policy(policy, tmp_path, source="test")
+    manifest = export.export_policy(policy, tmp_path, source="test")
     assert manifest["input"]["features"] == FEATURES and manifest["output"]["unit"] == "W"
     assert json.loads((tmp_path / "export.json").read_text())["files"].keys() == manifest["files"].keys()
-    expected = {"torchscript", "torch_export"} | ({"onnx"} if E.onnx_available() else set())
+    expected = {"torchscript", "torch_export"} | ({"onnx"} if export.onnx_available() else set())
     assert set(manifest["files"]) == expected
 
-    ts = E.load_torchscript(tmp_path / "policy.torchscript.pt")
-    prog = E.load_export_program(tmp_path / "policy.pt2")
+    ts = export.load_torchscript(tmp_path / "policy.torchscript.pt")
+    prog = export.load_export_program(tmp_path / "policy.pt2")
     ks = list(range(0, steps.n, 7))
     socs = [0.45, 0.58, 0.6, 0.66]
-    x = np.array([E.raw_features(FEATURES, steps, k, s) for k in ks for s in socs], dtype=np.float32)
+    x = np.array([export.raw_features(FEATURES, steps, k, s) for k in ks for s in socs], dtype=np.float32)
     eager = np.array([policy.engine_power_w(steps, k, s) for k in ks for s in socs])
     for mod in (ts, prog):
-        y = E.eager_w(mod, x)
+        y = export.eager_w(mod, x)
         if kind != "q":
-            assert np.max(np.abs(y - eager)) <= E.AGREE_ATOL_W
+            assert np.max(np.abs(y - eager)) <= export.AGREE_ATOL_W
         else:  # greedy levels: identical except at float-level ties
-            assert np.mean(np.abs(y - eager) <= E.AGREE_ATOL_W) >= 0.99
-    if E.onnx_available():
-        y = E.onnx_reference_run(tmp_path / "policy.onnx", x)
-        assert np.max(np.abs(y - E.eager_w(ts, x))) <= E.AGREE_ATOL_W
+            assert np.mean(np.abs(y - eager) <= export.AGREE_ATOL_W) >= 0.99
+    if export.onnx_available():
+        y = export.onnx_reference_run(tmp_path / "policy.onnx", x)
+        assert np.max(np.abs(y - export.eager_w(ts, x))) <= export.AGREE_ATOL_W
     # the network is not constant: the comparison above means something
     assert np.ptp(eager) > 1000.0
 
@@ -87,7 +87,7 @@ def test_raw_features_are_the_environment_observation_before_normalisation(steps
     policy = make_policy("actor")
     for k, soc in ((0, 0.6), (57, 0.52), (steps.n - 1, 0.7)):
         obs = policy.observation(steps, k, soc)
-        raw = E.raw_features(FEATURES, steps, k, soc)
+        raw = export.raw_features(FEATURES, steps, k, soc)
         assert np.allclose((raw - policy.spec.centre) / policy.spec.scale, obs)
 
 
@@ -106,10 +106,10 @@ def test_export_cli_reads_a_policy_folder_and_rejects_a_bad_one(steps, tmp_path,
 
     spec = ObsSpec.from_dict(policy.meta["observation"])
     save_policy(tmp_path / "run" / "policy", Agent(), "ddpg", [32, 32], spec, {})
-    E.main(str(tmp_path / "run"), str(tmp_path / "out"))
+    export.main(str(tmp_path / "run"), str(tmp_path / "out"))
     out = capsys.readouterr().out
     assert "torchscript" in out and (tmp_path / "out" / "policy.torchscript.pt").stat().st_size > 0
     with pytest.raises(SystemExit) as exc:
-        E.main(str(tmp_path / "nothing-here"), str(tmp_path / "out2"))
+        export.main(str(tmp_path / "nothing-here"), str(tmp_path / "out2"))
     assert exc.value.code == 2
     assert "hev export: error:" in capsys.readouterr().err

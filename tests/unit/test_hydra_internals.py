@@ -6,31 +6,31 @@ from __future__ import annotations
 
 import hydra
 import pytest
-from hevems_pipelines import hydra_internals as H
+from hevems_pipelines import hydra_internals
 
 
 def test_the_installed_hydra_has_every_internal_we_use():
-    H.check_compatible()
-    for key in H.USED:
-        assert H.internal(key) is not None
+    hydra_internals.check_compatible()
+    for key in hydra_internals.USED:
+        assert hydra_internals.internal(key) is not None
 
 
 def test_every_internal_the_runner_calls_is_listed_and_checked():
     """The list names the private symbols the runner calls (a symbol used but not listed would
     escape the check): each of Hydra.run's steps that run_single re-does."""
-    names = {f"{u.module}.{u.name}" for u in H.USED.values()}
+    names = {f"{u.module}.{u.name}" for u in hydra_internals.USED.values()}
     assert {"hydra._internal.hydra.Hydra.create_main_hydra2", "hydra._internal.hydra.Hydra.compose_config",
             "hydra._internal.utils.create_config_search_path", "hydra._internal.utils.run_and_report",
             "hydra._internal.callbacks.Callbacks", "hydra.core.utils.run_job"} <= names
-    assert all(u.why for u in H.USED.values())
+    assert all(u.why for u in hydra_internals.USED.values())
 
 
 def test_a_missing_internal_fails_loudly_naming_it_and_the_version(monkeypatch):
     import hydra._internal.utils as utils
 
     monkeypatch.delattr(utils, "run_and_report")
-    with pytest.raises(H.HydraIncompatible) as err:
-        H.check_compatible()
+    with pytest.raises(hydra_internals.HydraIncompatible) as err:
+        hydra_internals.check_compatible()
     msg = str(err.value)
     assert "hydra._internal.utils.run_and_report is missing" in msg
     assert f"Hydra {hydra.__version__}" in msg
@@ -44,11 +44,11 @@ def test_a_changed_signature_fails_loudly(monkeypatch):
         raise AssertionError("never called by the check")
 
     monkeypatch.setattr(Hydra, "compose_config", compose_config)
-    with pytest.raises(H.HydraIncompatible, match=r"Hydra\.compose_config does not take .*with_log_configuration"):
-        H.check_compatible()
+    with pytest.raises(hydra_internals.HydraIncompatible, match=r"Hydra\.compose_config does not take .*with_log_configuration"):
+        hydra_internals.check_compatible()
 
 
 def test_a_missing_module_fails_loudly(monkeypatch):
-    monkeypatch.setitem(H.USED, "gone", H.Internal("hydra._internal.no_such_module", "f", 0, (), "a test"))
-    with pytest.raises(H.HydraIncompatible, match=r"hydra\._internal\.no_such_module\.f is missing"):
-        H.check_compatible()
+    monkeypatch.setitem(hydra_internals.USED, "gone", hydra_internals.Internal("hydra._internal.no_such_module", "f", 0, (), "a test"))
+    with pytest.raises(hydra_internals.HydraIncompatible, match=r"hydra\._internal\.no_such_module\.f is missing"):
+        hydra_internals.check_compatible()

@@ -11,8 +11,7 @@ import pytest
 from hevems_cli.configs.common import VehicleConfig
 from hevems_cli.cycles import Cycle
 from hevems_cli.errors import InfeasibleCycleError
-from hevems_cli.model import api
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import api, powertrain
 from hevems_cli.model.build import RPM, bilinear, build_powertrain
 from hevems_cli.paths import DATA_DIR
 
@@ -22,7 +21,7 @@ from hevems_cli.paths import DATA_DIR
     [(0.0, 0.0), (10.0, 10.0), (10.0, 12.0), (20.0, 18.0), (0.0, 1.5), (30.0, 30.5)],
 )
 def test_power_demand_matches_hand_calculation(pt, v0, v1):
-    vbar, acc, force, pd_ = K.wheel_demand(pt, v0, v1, 1.0)
+    vbar, acc, force, pd_ = powertrain.wheel_demand(pt, v0, v1, 1.0)
     # seed Eq. 1-4 written out with Table 1's numbers
     v = (v0 + v1) / 2
     a = v1 - v0
@@ -38,7 +37,7 @@ def test_pd_at_constant_50_kmh_by_hand(pt):
     # 50 km/h = 13.889 m/s: roll 0.012*1325*9.8 = 155.82 N; aero 0.5*1.225*2.16*0.26*13.889^2
     # = 0.34398*192.90 = 66.354 N; P_d = 222.174 N * 13.889 m/s = 3085.75 W
     v = 50 / 3.6
-    _, _, force, pd_ = K.wheel_demand(pt, v, v, 1.0)
+    _, _, force, pd_ = powertrain.wheel_demand(pt, v, v, 1.0)
     assert force == pytest.approx(155.82 + 66.354, abs=0.01)
     assert pd_ == pytest.approx(3085.75, abs=0.2)
 
@@ -49,17 +48,17 @@ def test_battery_eq8_closed_form(pt, pb_w):
     current = (voc - math.sqrt(voc**2 - 4 * r * pb_w)) / (2 * r)
     # the current solves P_b = (V_oc - I r) I
     assert (voc - current * r) * current == pytest.approx(pb_w, abs=1e-6)
-    assert K.soc_rate(pt, pb_w, 0.6) == pytest.approx(-current / q, rel=1e-12, abs=1e-15)
+    assert powertrain.soc_rate(pt, pb_w, 0.6) == pytest.approx(-current / q, rel=1e-12, abs=1e-15)
 
 
 def test_battery_cannot_deliver_beyond_voc_squared_over_4r(pt):
-    assert math.isnan(K.soc_rate(pt, 200.0**2 / (4 * 0.25) + 1.0, 0.6))
+    assert math.isnan(powertrain.soc_rate(pt, 200.0**2 / (4 * 0.25) + 1.0, 0.6))
 
 
 def _split(pt, v0, v1, pe_w):
-    out = K.new_split_buffer()
-    vbar, _, force, pd_ = K.wheel_demand(pt, v0, v1, 1.0)
-    K.power_split(pt, vbar, force, pd_, pe_w, out)
+    out = powertrain.new_split_buffer()
+    vbar, _, force, pd_ = powertrain.wheel_demand(pt, v0, v1, 1.0)
+    powertrain.power_split(pt, vbar, force, pd_, pe_w, out)
     return vbar, force, pd_, out
 
 
@@ -69,25 +68,25 @@ def test_planetary_speed_and_torque_relations(pt, v0, v1, pe_w):
     R, S, Kfd, rw = 78.0, 30.0, 3.93, 0.287
     w_ring = Kfd * vbar / rw
     # Willis equation of the planetary set: (R + S) w_carrier = R w_ring + S w_sun
-    assert (R + S) * out[K.WE] == pytest.approx(R * w_ring + S * out[K.W_MG1], rel=1e-12)
-    assert out[K.W_MG2] == pytest.approx(w_ring)
-    assert out[K.T_MG1] == pytest.approx(-S / (R + S) * out[K.TE])
-    assert out[K.T_MG2] == pytest.approx(force * rw / Kfd - R / (R + S) * out[K.TE])
-    assert out[K.WE] * out[K.TE] == pytest.approx(pe_w, rel=1e-9)
+    assert (R + S) * out[powertrain.WE] == pytest.approx(R * w_ring + S * out[powertrain.W_MG1], rel=1e-12)
+    assert out[powertrain.W_MG2] == pytest.approx(w_ring)
+    assert out[powertrain.T_MG1] == pytest.approx(-S / (R + S) * out[powertrain.TE])
+    assert out[powertrain.T_MG2] == pytest.approx(force * rw / Kfd - R / (R + S) * out[powertrain.TE])
+    assert out[powertrain.WE] * out[powertrain.TE] == pytest.approx(pe_w, rel=1e-9)
 
 
 @pytest.mark.parametrize("v0, v1, pe_w", [(12.0, 13.0, 15000.0), (20.0, 20.0, 8000.0), (15.0, 15.3, 0.0),
                                           (8.0, 8.5, 20000.0)])
 def test_energy_balance_of_a_step(pt, v0, v1, pe_w):
     _, _, pd_, out = _split(pt, v0, v1, pe_w)
-    assert out[K.OK] == 1.0
-    fuel_power_w = out[K.FUEL_GPS] * pt.fuel_lhv_jpg
+    assert out[powertrain.OK] == 1.0
+    fuel_power_w = out[powertrain.FUEL_GPS] * pt.fuel_lhv_jpg
     eta_engine = pe_w / fuel_power_w if fuel_power_w > 0 else 0.0
-    p_mech_machines = out[K.T_MG1] * out[K.W_MG1] + out[K.T_MG2] * out[K.W_MG2]
-    losses = (out[K.P_MG1_EL] + out[K.P_MG2_EL]) - p_mech_machines
+    p_mech_machines = out[powertrain.T_MG1] * out[powertrain.W_MG1] + out[powertrain.T_MG2] * out[powertrain.W_MG2]
+    losses = (out[powertrain.P_MG1_EL] + out[powertrain.P_MG2_EL]) - p_mech_machines
     assert losses >= -1e-9  # machines only ever lose energy
     # fuel power * eta + battery power covers the wheel power plus the machine losses
-    assert fuel_power_w * eta_engine + out[K.PB] == pytest.approx(pd_ + losses, rel=1e-9, abs=1e-6)
+    assert fuel_power_w * eta_engine + out[powertrain.PB] == pytest.approx(pd_ + losses, rel=1e-9, abs=1e-6)
     if pe_w > 0:
         assert 0.2 < eta_engine < 0.41  # a gasoline engine on its best line
 
@@ -95,22 +94,22 @@ def test_energy_balance_of_a_step(pt, v0, v1, pe_w):
 def test_braking_regenerates_within_limits_and_friction_takes_the_rest(pt):
     _, _, pd_, out = _split(pt, 25.0, 22.0, 30000.0)
     assert pd_ < 0
-    assert out[K.OK] == 1.0 and out[K.PE] == 0.0 and out[K.FUEL_GPS] == 0.0
-    assert out[K.PB] >= -pt.pb_chg_max_w - 1e-6
-    assert out[K.P_BRAKE] <= 0.0
+    assert out[powertrain.OK] == 1.0 and out[powertrain.PE] == 0.0 and out[powertrain.FUEL_GPS] == 0.0
+    assert out[powertrain.PB] >= -pt.pb_chg_max_w - 1e-6
+    assert out[powertrain.P_BRAKE] <= 0.0
     # wheel energy = regenerated mechanical energy + friction
-    assert out[K.T_MG2] * out[K.W_MG2] + out[K.P_BRAKE] == pytest.approx(pd_)
+    assert out[powertrain.T_MG2] * out[powertrain.W_MG2] + out[powertrain.P_BRAKE] == pytest.approx(pd_)
 
 
 def test_regen_is_cut_at_full_battery(pt):
-    nxt, ok = K.battery_step(pt, -20000.0, pt.soc_max - 1e-5, 1.0, True)
+    nxt, ok = powertrain.battery_step(pt, -20000.0, pt.soc_max - 1e-5, 1.0, True)
     assert ok and nxt == pytest.approx(pt.soc_max)
-    _, ok = K.battery_step(pt, -20000.0, pt.soc_max - 1e-5, 1.0, False)
+    _, ok = powertrain.battery_step(pt, -20000.0, pt.soc_max - 1e-5, 1.0, False)
     assert not ok  # charging by the engine past the window is infeasible, not clamped
 
 
 def test_soc_floor_is_feasibility_not_a_clamp(pt):
-    nxt, ok = K.battery_step(pt, 20000.0, pt.soc_min + 1e-5, 1.0, False)
+    nxt, ok = powertrain.battery_step(pt, 20000.0, pt.soc_min + 1e-5, 1.0, False)
     assert not ok and nxt < pt.soc_min
 
 
@@ -122,11 +121,11 @@ def test_optimal_line_is_never_worse_than_the_prius_datas_line(pt):
     for p_w, w_ref in zip(ref["eng_power_W"], ref["eng_speed_rad_s"], strict=True):
         if p_w < 10000 or w_ref < pt.we_min_radps:
             continue  # the reference idles at 800 rpm below 10 kW, outside our 1000 rpm floor
-        we, te, fuel = K.engine_operating_point(pt, float(p_w))
+        we, te, fuel = powertrain.engine_operating_point(pt, float(p_w))
         t_ref = p_w / w_ref
-        if t_ref > K.engine_torque_max(pt, w_ref):
+        if t_ref > powertrain.engine_torque_max(pt, w_ref):
             continue
-        fuel_ref = K.engine_fuel_rate(pt, w_ref, t_ref)
+        fuel_ref = powertrain.engine_fuel_rate(pt, w_ref, t_ref)
         diffs.append(abs(we - w_ref) / RPM)
         if fuel > fuel_ref * (1 + 2e-3):  # 0.2 %: interpolation between 50 W line points
             worse.append((p_w, fuel, fuel_ref))
@@ -140,11 +139,11 @@ def test_line_brute_force_at_one_power(pt):
     p = 20000.0
     w = np.arange(1000, 4500.1, 1.0) * RPM
     t = p / w
-    ok = t <= np.array([K.engine_torque_max(pt, x) for x in w])
+    ok = t <= np.array([powertrain.engine_torque_max(pt, x) for x in w])
     axis_w = pt.bsfc_w0 + pt.bsfc_dw * np.arange(pt.bsfc_gpkwh.shape[0])
     axis_t = pt.bsfc_t0 + pt.bsfc_dt * np.arange(pt.bsfc_gpkwh.shape[1])
     fuel = bilinear(axis_w, axis_t, pt.bsfc_gpkwh, w, t) * p / 3.6e6
-    _, _, line_fuel = K.engine_operating_point(pt, p)
+    _, _, line_fuel = powertrain.engine_operating_point(pt, p)
     assert line_fuel <= fuel[ok].min() * (1 + 1e-3)
 
 
@@ -177,16 +176,16 @@ def test_us06_is_infeasible_with_a_clear_error_and_trace_miss_counts(pt):
 
 def test_projection_returns_a_feasible_action(pt):
     steps = api.prepare_steps(pt, Cycle.standard("udds"))
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     rng = np.random.default_rng(0)
     for k in rng.integers(0, steps.n, 60):
         for soc in (0.21, 0.6, 0.89):
             req = rng.uniform(-5000, 70000)
-            a = K.project_action(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], 1.0, req, soc,
+            a = powertrain.project_action(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], 1.0, req, soc,
                                  api.PROJECTION_GRID_W, out)
             if a < 0:
                 continue
-            ok, _, _ = K.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], 1.0, a,
+            ok, _, _ = powertrain.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k], 1.0, a,
                                       soc, out)
             assert ok
 
@@ -195,10 +194,10 @@ def test_step_table_agrees_with_step_outcome(pt):
     steps = api.prepare_steps(pt, Cycle.standard("nycc"))
     grid = np.arange(0, 57001, 3000.0)
     fuel, pb, ok, dsoc = api.step_table(pt, steps, grid)
-    out = K.new_split_buffer()
+    out = powertrain.new_split_buffer()
     for k in range(0, steps.n, 37):
         for j, pe in enumerate(grid):
-            feas, nxt, f = K.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
+            feas, nxt, f = powertrain.step_outcome(pt, steps.vbar_mps[k], steps.force_n[k], steps.p_demand_w[k],
                                           steps.dt_s[k], pe, 0.6, out)
             assert f == pytest.approx(fuel[k, j])
             if ok[k, j] and steps.p_demand_w[k] > 0:
@@ -209,9 +208,9 @@ def test_step_table_agrees_with_step_outcome(pt):
 def test_battery_table_variant_uses_soc_dependent_voc():
     cfg = VehicleConfig(name="prius_battery_table", battery_model="table")
     pt_t = build_powertrain(cfg)
-    r_low, r_high = K.soc_rate(pt_t, 10000.0, 0.25), K.soc_rate(pt_t, 10000.0, 0.85)
+    r_low, r_high = powertrain.soc_rate(pt_t, 10000.0, 0.25), powertrain.soc_rate(pt_t, 10000.0, 0.85)
     # higher V_oc at high SoC -> less current for the same power
     assert abs(r_high) < abs(r_low)
     voc, r = 224.2510986 * 0.5 + 222.360199 * 0.5, 0.363394618 * 0.5 + 0.357095093 * 0.5
     i = (voc - math.sqrt(voc**2 - 4 * r * 10000.0)) / (2 * r)
-    assert K.soc_rate(pt_t, 10000.0, 0.75) == pytest.approx(-i / (8.1 * 3600), rel=1e-9)
+    assert powertrain.soc_rate(pt_t, 10000.0, 0.75) == pytest.approx(-i / (8.1 * 3600), rel=1e-9)

@@ -8,10 +8,10 @@ import json
 from pathlib import Path
 
 import pytest
-from hevems_pipelines import reproduce as R
+from hevems_pipelines import reproduce as reproduce_stage
 
 from hevems_cli.errors import HevError
-from hevems_cli.reproduce import plan as P
+from hevems_cli.reproduce import plan as reproduce_plan
 from hevems_cli.reproduce.build import build_plan
 from hevems_cli.reproduce.collect import collect
 from hevems_cli.reproduce.profile import load_profile
@@ -25,10 +25,10 @@ def _plan(tmp_path, extra=()):
     return build_plan(cfg, tmp_path / "out")[0]
 
 
-def _finish(job: P.Job, step: P.Step, summary: dict | None = None) -> None:
+def _finish(job: reproduce_plan.Job, step: reproduce_plan.Step, summary: dict | None = None) -> None:
     job.dir.mkdir(parents=True, exist_ok=True)
     (job.dir / "summary.json").write_text(json.dumps(summary or {}))
-    P.mark_done(job, step, 1.0)
+    reproduce_plan.mark_done(job, step, 1.0)
 
 
 def test_plan_has_one_job_per_agent_and_seed_of_each_budget(tmp_path):
@@ -50,21 +50,21 @@ def test_a_finished_job_is_skipped_and_a_changed_config_is_not(tmp_path):
     steps = {s.name: s for s in _plan(tmp_path)}
     demo = steps["train_demo"]
     job = demo.jobs[0]
-    assert job in P.pending(demo)
+    assert job in reproduce_plan.pending(demo)
     _finish(job, demo)
-    assert job not in P.pending(demo) and len(P.pending(demo)) == len(demo.jobs) - 1
+    assert job not in reproduce_plan.pending(demo) and len(reproduce_plan.pending(demo)) == len(demo.jobs) - 1
     # the same profile built again: same hashes, still skipped
     again = {s.name: s for s in _plan(tmp_path)}
-    assert len(P.pending(again["train_demo"])) == len(demo.jobs) - 1
+    assert len(reproduce_plan.pending(again["train_demo"])) == len(demo.jobs) - 1
     # a changed budget: the job and every evaluation downstream of it run again
     changed = {s.name: s for s in _plan(tmp_path, ["budgets.demo.overrides=[experiment=demo,train.episodes=9]"])}
-    assert len(P.pending(changed["train_demo"])) == len(demo.jobs)
+    assert len(reproduce_plan.pending(changed["train_demo"])) == len(demo.jobs)
     assert changed["eval"].jobs[0].hash != steps["eval"].jobs[0].hash
     assert changed["dp"].jobs[0].hash == steps["dp"].jobs[0].hash
     # summary.json without step.json (killed before it was recorded) is not finished
     (demo.jobs[1].dir).mkdir(parents=True)
     (demo.jobs[1].dir / "summary.json").write_text("{}")
-    assert demo.jobs[1] in P.pending(demo)
+    assert demo.jobs[1] in reproduce_plan.pending(demo)
 
 
 def test_resume_groups_rerun_exactly_the_pending_jobs(tmp_path):
@@ -74,10 +74,10 @@ def test_resume_groups_rerun_exactly_the_pending_jobs(tmp_path):
     for j in demo.jobs:
         if (j.values["agent"], j.values["seed"]) in done:
             _finish(j, demo)
-    todo = P.pending(demo)
+    todo = reproduce_plan.pending(demo)
     covered = []
-    for group in P.sweep_groups(demo, todo):
-        args = P.sweep_args(demo, group)
+    for group in reproduce_plan.sweep_groups(demo, todo):
+        args = reproduce_plan.sweep_args(demo, group)
         ax = {a.split("=", 1)[0]: a.split("=", 1)[1].split(",") for a in args if a.startswith(("agent=", "seed="))}
         covered += [(a, int(s)) for a, s in itertools.product(ax["agent"], ax["seed"])]
     assert sorted(covered) == sorted((j.values["agent"], j.values["seed"]) for j in todo)
@@ -86,7 +86,7 @@ def test_resume_groups_rerun_exactly_the_pending_jobs(tmp_path):
 
 def test_sweep_subdir_names_the_job_folder(tmp_path):
     demo = next(s for s in _plan(tmp_path) if s.name == "train_demo")
-    args = P.sweep_args(demo, demo.jobs)
+    args = reproduce_plan.sweep_args(demo, demo.jobs)
     assert args[:2] == ["train", "-m"]
     assert f"hydra.sweep.dir={demo.dir}" in args
     sub = next(a for a in args if a.startswith("hydra.sweep.subdir="))
@@ -137,13 +137,13 @@ def test_unknown_profile_or_key_is_one_line(tmp_path, capsys):
         load_profile("nope")
     with pytest.raises(HevError, match="profile 'quick'.*no_such_key"):
         load_profile("quick", ["no_such_key=1"])
-    assert R.main(["--profile", "nope", "--out", str(tmp_path)]) == 2
+    assert reproduce_stage.main(["--profile", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nope" in err[0] and "full, quick" in err[0]
 
 
 def test_plan_only_prints_the_estimate_and_runs_nothing(tmp_path, capsys):
-    assert R.main(["--quick", "--plan-only", "--out", str(tmp_path / "o"), *SMALL]) == 0
+    assert reproduce_stage.main(["--quick", "--plan-only", "--out", str(tmp_path / "o"), *SMALL]) == 0
     out = capsys.readouterr().out
     assert "estimated total:" in out and "train_demo" in out
     assert not (tmp_path / "o" / "train_demo").exists()
@@ -220,10 +220,10 @@ def test_each_job_records_the_commit_it_ran_at_and_the_page_says_which(tmp_path)
 
     steps = _plan(tmp_path)
     dp = steps[0]
-    P.mark_done(dp.jobs[0], dp, 1.0, "abc1234")
+    reproduce_plan.mark_done(dp.jobs[0], dp, 1.0, "abc1234")
     _finish(dp.jobs[1], dp)  # a job recorded without a commit (before this was recorded)
-    assert P.job_commits(steps) == {"abc1234": 1, "": 1}
-    assert _jobs_ran_at(P.job_commits(steps)) == " Jobs ran at commit abc1234 (1 job); 1 job(s) before their commit was recorded."
+    assert reproduce_plan.job_commits(steps) == {"abc1234": 1, "": 1}
+    assert _jobs_ran_at(reproduce_plan.job_commits(steps)) == " Jobs ran at commit abc1234 (1 job); 1 job(s) before their commit was recorded."
     assert _jobs_ran_at({}) == ""
 
 
@@ -232,16 +232,16 @@ def test_a_job_finished_with_another_conf_is_named_when_skipped(tmp_path):
     conf = tmp_path / "conf"
     (conf / "experiment").mkdir(parents=True)
     (conf / "experiment" / "paper.yaml").write_text("agent:\n  gamma: 0.95\n")
-    before = P.conf_digest(conf)
-    assert P.conf_digest(conf) == before
+    before = reproduce_plan.conf_digest(conf)
+    assert reproduce_plan.conf_digest(conf) == before
     (conf / "experiment" / "paper.yaml").write_text("agent:\n  gamma: 0.99\n")
-    after = P.conf_digest(conf)
+    after = reproduce_plan.conf_digest(conf)
     assert after != before
     steps = _plan(tmp_path)
     dp = steps[0]
     _finish(dp.jobs[0], dp)
-    P.mark_done(dp.jobs[0], dp, 1.0, "abc1234", before)
+    reproduce_plan.mark_done(dp.jobs[0], dp, 1.0, "abc1234", before)
     _finish(dp.jobs[1], dp)  # recorded without a digest: not counted
-    assert P.is_done(dp.jobs[0])  # still skipped: same arguments
-    assert P.ran_with_other_conf(dp, after) == [dp.jobs[0].name]
-    assert P.ran_with_other_conf(dp, before) == []
+    assert reproduce_plan.is_done(dp.jobs[0])  # still skipped: same arguments
+    assert reproduce_plan.ran_with_other_conf(dp, after) == [dp.jobs[0].name]
+    assert reproduce_plan.ran_with_other_conf(dp, before) == []

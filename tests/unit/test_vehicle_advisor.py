@@ -19,8 +19,7 @@ from hevems_cli.controllers.rule import rule_policy
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.soc_correction import equivalence_g_per_soc
 from hevems_cli.errors import InputError
-from hevems_cli.model import api
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import api, powertrain
 from hevems_cli.model.build import build_powertrain
 from hevems_cli.paths import DATA_DIR
 
@@ -86,7 +85,7 @@ def test_bsfc_at_map_nodes_is_fuel_over_power_by_hand(pt, rpm, lbft, fuel_gps, b
     assert fuel_gps in raw  # the value is the file's
     assert pt.bsfc_gpkwh[i, j] == pytest.approx(fuel_gps * 3.6e6 / (w * t), rel=1e-9)
     assert pt.bsfc_gpkwh[i, j] == pytest.approx(bsfc_hand, abs=1e-3)
-    assert K.engine_fuel_rate(pt, w, t) == pytest.approx(fuel_gps, rel=1e-9)
+    assert powertrain.engine_fuel_rate(pt, w, t) == pytest.approx(fuel_gps, rel=1e-9)
 
 
 def _bilinear_by_hand(xa, ya, z, x, y):
@@ -125,7 +124,7 @@ def test_min_bsfc_matches_the_files_statement_and_advisors_raw_table_undercuts_i
     from hevems_cli.model import advisor_maps
 
     def min_within_tmax(bsfc, w, t):
-        tmax = np.array([K.engine_torque_max(pt, x) for x in w])
+        tmax = np.array([powertrain.engine_torque_max(pt, x) for x in w])
         ok = (t[None, :] > 0) & (t[None, :] <= tmax[:, None] + 1e-9)
         return np.where(ok, bsfc, np.inf).min()
 
@@ -143,9 +142,9 @@ def test_min_bsfc_matches_the_files_statement_and_advisors_raw_table_undercuts_i
 def test_engine_max_torque_is_the_table_in_newton_metres(pt):
     df = _csv("FC_PRIUS_JPN_max_torque.csv")
     for rpm, lbft in zip(df["speed_rpm"], df["max_torque_lbft"], strict=True):
-        assert K.engine_torque_max(pt, rpm * RPM) == pytest.approx(lbft * LBFT, rel=1e-9)
+        assert powertrain.engine_torque_max(pt, rpm * RPM) == pytest.approx(lbft * LBFT, rel=1e-9)
     # between the 3500 and 4000 rpm nodes: linear, as ADVISOR interpolates
-    assert K.engine_torque_max(pt, 3750 * RPM) == pytest.approx((73.7 + 75.2) / 2 * LBFT, rel=1e-9)
+    assert powertrain.engine_torque_max(pt, 3750 * RPM) == pytest.approx((73.7 + 75.2) / 2 * LBFT, rel=1e-9)
     # the largest power on the curve bounds the action space
     assert pt.pe_max_w <= 75.2 * LBFT * 4000 * RPM
 
@@ -175,21 +174,21 @@ def test_raw_efficiency_maps_are_mirror_symmetric():
 def test_machine_efficiency_is_the_raw_value_times_0_95(pt, machine, rpm, nm, raw):
     w = rpm * RPM
     p_mech = nm * w
-    elec = (K.mg2_electric if machine == "mg2" else K.mg1_electric)(pt, w, float(nm))
+    elec = (powertrain.mg2_electric if machine == "mg2" else powertrain.mg1_electric)(pt, w, float(nm))
     assert p_mech / elec == pytest.approx(0.95 * raw, rel=1e-9)  # motoring: P_el = P / eta
-    gen = (K.mg2_electric if machine == "mg2" else K.mg1_electric)(pt, -w, float(nm))
+    gen = (powertrain.mg2_electric if machine == "mg2" else powertrain.mg1_electric)(pt, -w, float(nm))
     assert gen / -p_mech == pytest.approx(0.95 * raw, rel=1e-9)  # generating: P_el = P * eta
 
 
 def test_machine_torque_limits_are_the_tables(pt):
     mc = _csv("MC_PRIUS_JPN_max_torque.csv")
     for rpm, nm in zip(mc["speed_rpm"], mc["max_torque_Nm"], strict=True):
-        assert K.mg2_torque_max(pt, rpm * RPM) == pytest.approx(nm, rel=1e-9)
+        assert powertrain.mg2_torque_max(pt, rpm * RPM) == pytest.approx(nm, rel=1e-9)
     # 4230 -> 6000 rpm: linear between 67.8 and 47.7 N*m, as ADVISOR interpolates
-    assert K.mg2_torque_max(pt, 5000 * RPM) == pytest.approx(67.8 + (47.7 - 67.8) * (5000 - 4230) / 1770)
+    assert powertrain.mg2_torque_max(pt, 5000 * RPM) == pytest.approx(67.8 + (47.7 - 67.8) * (5000 - 4230) / 1770)
     gc = _csv("GC_PRIUS_JPN_max_torque.csv")
     for rpm, nm in zip(gc["speed_rpm"], gc["max_torque_Nm"], strict=True):
-        assert K.mg1_torque_max(pt, rpm * RPM) == pytest.approx(nm, rel=1e-9)  # |speed|: both signs
+        assert powertrain.mg1_torque_max(pt, rpm * RPM) == pytest.approx(nm, rel=1e-9)  # |speed|: both signs
     assert pt.mg1_w_max_radps == pytest.approx(5500 * RPM)
     assert pt.mg2_w_max_radps == pytest.approx(mc["speed_rpm"].max() * RPM)
 
@@ -201,7 +200,7 @@ def test_battery_is_40_modules_in_series_with_6_ah(pt, pb_w, soc):
     voc = 40 * np.interp(soc, s, b["Voc_V_module"])
     r = 40 * np.interp(soc, s, b["R_dis_ohm_module"] if pb_w > 0 else b["R_chg_ohm_module"])
     i = (voc - math.sqrt(voc**2 - 4 * r * pb_w)) / (2 * r)
-    assert K.soc_rate(pt, pb_w, soc) == pytest.approx(-i / (6.0 * 3600), rel=1e-9)
+    assert powertrain.soc_rate(pt, pb_w, soc) == pytest.approx(-i / (6.0 * 3600), rel=1e-9)
 
 
 def test_vehicle_scalars_are_the_advisor_files():
@@ -239,15 +238,15 @@ def test_computed_line_is_never_worse_than_advisors_operating_line(pt, cfg):
         w_ref = rpm * RPM
         if not (cfg.engine_speed_min_rpm <= rpm <= cfg.engine_speed_max_rpm) or p_w > pt.pe_max_w:
             continue
-        if p_w / w_ref > K.engine_torque_max(pt, w_ref):
+        if p_w / w_ref > powertrain.engine_torque_max(pt, w_ref):
             continue  # not feasible on this model
-        fuel_ref = K.engine_fuel_rate(pt, w_ref, p_w / w_ref)
+        fuel_ref = powertrain.engine_fuel_rate(pt, w_ref, p_w / w_ref)
         slack = math.inf
         for g in (math.floor(rpm / step) * step, math.ceil(rpm / step) * step):
             wg = g * RPM
-            if p_w / wg <= K.engine_torque_max(pt, wg):
-                slack = min(slack, max(0.0, K.engine_fuel_rate(pt, wg, p_w / wg) - fuel_ref))
-        we, _, fuel = K.engine_operating_point(pt, p_w)
+            if p_w / wg <= powertrain.engine_torque_max(pt, wg):
+                slack = min(slack, max(0.0, powertrain.engine_fuel_rate(pt, wg, p_w / wg) - fuel_ref))
+        we, _, fuel = powertrain.engine_operating_point(pt, p_w)
         diffs.append((p_w, abs(we / RPM - rpm)))
         assert fuel <= fuel_ref + slack + 1e-12, (p_w, fuel, fuel_ref)
     biggest = max(diffs, key=lambda d: d[1])
@@ -260,9 +259,9 @@ def test_computed_line_is_never_worse_than_advisors_operating_line(pt, cfg):
 
 
 def _split(pt, v0, v1, pe_w):
-    out = K.new_split_buffer()
-    vbar, _, force, pd_ = K.wheel_demand(pt, v0, v1, 1.0)
-    K.power_split(pt, vbar, force, pd_, pe_w, out)
+    out = powertrain.new_split_buffer()
+    vbar, _, force, pd_ = powertrain.wheel_demand(pt, v0, v1, 1.0)
+    powertrain.power_split(pt, vbar, force, pd_, pe_w, out)
     return pd_, out
 
 
@@ -270,14 +269,14 @@ def _split(pt, v0, v1, pe_w):
                                           (8.0, 8.5, 12000.0), (25.0, 25.5, 30000.0)])
 def test_energy_balance_of_a_step(pt, v0, v1, pe_w):
     pd_, out = _split(pt, v0, v1, pe_w)
-    assert out[K.OK] == 1.0
-    fuel_power_w = out[K.FUEL_GPS] * pt.fuel_lhv_jpg
+    assert out[powertrain.OK] == 1.0
+    fuel_power_w = out[powertrain.FUEL_GPS] * pt.fuel_lhv_jpg
     eta_engine = pe_w / fuel_power_w if fuel_power_w > 0 else 0.0
-    p_mech_machines = out[K.T_MG1] * out[K.W_MG1] + out[K.T_MG2] * out[K.W_MG2]
-    losses = (out[K.P_MG1_EL] + out[K.P_MG2_EL]) - p_mech_machines
+    p_mech_machines = out[powertrain.T_MG1] * out[powertrain.W_MG1] + out[powertrain.T_MG2] * out[powertrain.W_MG2]
+    losses = (out[powertrain.P_MG1_EL] + out[powertrain.P_MG2_EL]) - p_mech_machines
     assert losses >= -1e-9
     # fuel power * eta + battery power = wheel power + machine losses + the 700 W accessory load
-    assert fuel_power_w * eta_engine + out[K.PB] == pytest.approx(pd_ + losses + 700.0, rel=1e-9, abs=1e-6)
+    assert fuel_power_w * eta_engine + out[powertrain.PB] == pytest.approx(pd_ + losses + 700.0, rel=1e-9, abs=1e-6)
     if pe_w > 0:
         assert 0.2 < eta_engine < 0.41  # a gasoline engine on its best line
 

@@ -16,7 +16,7 @@ import pytest
 from hevems_cli.configs import compose_typed
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.cycles import Cycle
-from hevems_cli.evaluation import baselines as B
+from hevems_cli.evaluation import baselines
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
 from hevems_dev.probes import (
@@ -76,7 +76,7 @@ def test_signal_argmin_runs_hev_eval_with_its_method(tmp_path, monkeypatch):
     from hevems_cli.bench.harness import short_cycle_csv
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(B, "BASELINES", dict(B.BASELINES))  # the probe registers into this process's registry
+    monkeypatch.setattr(baselines, "BASELINES", dict(baselines.BASELINES))  # the probe registers into this process's registry
     csv = short_cycle_csv(tmp_path)
     signal_argmin.main(["1,2000,0.0075"], cycles=[str(csv)], out=tmp_path / "runs")
     methods = json.loads((tmp_path / "runs" / "short" / "summary.json").read_text())["methods"]
@@ -132,11 +132,11 @@ def test_a_variant_spec_is_split_at_the_commas_between_keys():
 
 def test_the_eps_mixing_variants_are_keys_the_configs_have():
     """Each variant composes under the bench's job overrides and sets what its name says."""
-    from hevems_cli.bench import convergence as C
+    from hevems_cli.bench import convergence
 
     got = {}
     for name, (agent, extra) in eps_mixing.VARIANTS.items():
-        cfg = compose_typed("train", [*C.job_overrides(agent, "paper", 0, 16, ["cycle=cycle1"]), *extra])
+        cfg = compose_typed("train", [*convergence.job_overrides(agent, "paper", 0, 16, ["cycle=cycle1"]), *extra])
         got[name] = cfg.agent
     seed = got["ddpg_expert seed's eps 0.001^p"]
     assert got["ddpg_expert eps 0.1^p"].expert_eps_base == 0.1 != seed.expert_eps_base
