@@ -8,7 +8,7 @@ import pytest
 from hevems_cli.cycles import Cycle
 from hevems_cli.sdp import driver_model as dm
 
-GRID = dm.StateGrid(speed_step_mps=1.0, speed_max_mps=2.0, accel_step_mps2=1.0, accel_max_mps2=1.0)  # 3 x 3
+GRID = dm.StateGrid(kind="va", speed_step_mps=1.0, speed_max_mps=2.0, accel_step_mps2=1.0, accel_max_mps2=1.0)  # 3 x 3
 
 
 def known_chain(seed: int = 3) -> dm.DriverModel:
@@ -23,7 +23,7 @@ def known_chain(seed: int = 3) -> dm.DriverModel:
     p_end = np.where(GRID.split(np.arange(W))[0] == 0, 0.05, 0.0)
     z = np.zeros(W)
     return dm.DriverModel(grid=GRID, P=P, p_end=p_end, counts=np.zeros((W, W)), ends=z, visits=z,
-                          speed_rep_mps=z, accel_rep_mps2=z, alpha=0.0, dt_s=1.0)
+                          speed_rep_mps=z, accel_rep_mps2=z, power_rep_w=z, alpha=0.0, dt_s=1.0)
 
 
 def sample_trips(chain: dm.DriverModel, n: int, seed: int) -> list[np.ndarray]:
@@ -78,7 +78,7 @@ def test_estimate_from_cycles_and_artefact_roundtrip(tmp_path):
     dm.save(est, tmp_path)
     back = dm.load(tmp_path)
     assert back.trips == est.trips and back.grid == est.grid
-    for k in ("P", "p_end", "counts", "ends", "visits", "speed_rep_mps", "accel_rep_mps2"):
+    for k in dm.ARRAYS:
         np.testing.assert_array_equal(getattr(back, k), getattr(est, k))
 
 

@@ -129,8 +129,8 @@ SHORT_TRIPS = ["cmap_4116361_1_20070313T135528", "cmap_4115957_1_20070409T200610
 @pytest.fixture(scope="module")
 def trained():
     split = OmegaConf.load(CONF_DIR / "split" / "leave_vehicles_out.yaml")
-    model = dm.estimate([load_trip("data/catalog", t) for t in split.train])
     pt = build_powertrain(VehicleConfig())
+    model = dm.estimate([load_trip("data/catalog", t) for t in split.train], pt=pt)
     return pt, model, solve(pt, model, ProblemConfig(), SDPGridConfig(**FAST))
 
 

@@ -33,8 +33,11 @@ class DriverConfig:
     trips: list[str] = field(default_factory=list)
     split: str | None = "leave_vehicles_out"  # conf/split/NAME.yaml's `train` when `trips` is empty
     catalog_dir: str = "data/catalog"
+    kind: str = "vp"  # (speed, power demand) or "va" (speed, acceleration): docs/sdp.md
     speed_step_mps: float = 2.0
     speed_max_mps: float = 36.0
+    power_step_w: float = 4000.0
+    power_max_w: float = 20000.0
     accel_step_mps2: float = 0.5
     accel_max_mps2: float = 2.5
     alpha: float = 1.0  # pseudo-visits of the smoothing prior per state
@@ -52,7 +55,7 @@ class SDPGridConfig:
     # key-off cost phi(SoC) = keyoff_g_per_soc * (target - SoC) + keyoff_weight_g * (SoC - target)^2
     keyoff_soc: float | None = None  # None: problem.soc_initial
     keyoff_g_per_soc: float = 365.0
-    keyoff_weight_g: float = 0.0
+    keyoff_weight_g: float = 1.0e4
     # cost of a (state, SoC) no action can serve (kernel docstring): finite, or every J is +inf
     unservable_g: float = 1.0e4
     tol_g: float = 0.1  # stop when the bounds on J* are this close (g; solver._iterate)

@@ -82,7 +82,7 @@ def _finish(pt, steps, cols, result: SDPResult, fuel_density_kgpl, fallbacks, mo
 def run_reminimise(pt: Powertrain, steps: CycleSteps, result: SDPResult, states: StateGrid, soc0: float,
                    fuel_density_kgpl: float = 0.74) -> SDPRun:
     grid, t = build_tables(pt, steps, result.grid)
-    wk = states.index(steps.vbar_mps, steps.accel_mps2)
+    wk = states.index(steps.vbar_mps, steps.accel_mps2, steps.p_demand_w)
     k = result.keyoff
     jsel, socs, fb = _forward(result.EJ, result.p_end, wk, float(soc0), grid.soc0, grid.dsoc, t.fuel_g, t.dsoc,
                               t.braking, t.act_ptr, t.act_idx, float(pt.soc_min), float(pt.soc_max), result.soc_ref,
@@ -96,7 +96,7 @@ def run_reminimise(pt: Powertrain, steps: CycleSteps, result: SDPResult, states:
 
 def table_policy(result: SDPResult, states: StateGrid, steps: CycleSteps):
     """policy(k, soc) -> P_e for `model.api.rollout`: the table at the step's state, linear in SoC."""
-    wk = states.index(steps.vbar_mps, steps.accel_mps2)
+    wk = states.index(steps.vbar_mps, steps.accel_mps2, steps.p_demand_w)
     table = np.nan_to_num(result.policy_w, nan=0.0)
     soc = result.grid.soc
 

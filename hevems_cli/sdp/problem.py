@@ -53,21 +53,25 @@ def make_keyoff(sdp_cfg, problem) -> KeyOffTerminal:
 
 
 def state_steps(pt: Powertrain, model: DriverModel) -> CycleSteps:
-    """One step per driving state at its representative (v, a), demand clipped where undeliverable."""
+    """One step per driving state at its representative, demand clipped where undeliverable.
+
+    "va": the model's wheel demand at (v, a) (v0, v1 around the mean). "vp": the mean demand
+    itself, force = P_d / v (none at standstill)."""
     v, a, dt = model.speed_rep_mps, model.accel_rep_mps2, model.dt_s
-    vbar = np.empty(model.n)
-    acc = np.empty(model.n)
-    force = np.empty(model.n)
-    pd_ = np.empty(model.n)
-    for w in range(model.n):  # the model's own wheel demand: v0, v1 around the mean
+    vbar, acc, force, pd_ = (np.empty(model.n) for _ in range(4))
+    for w in range(model.n):
         vbar[w], acc[w], force[w], pd_[w] = K.wheel_demand(pt, v[w] - 0.5 * a[w] * dt, v[w] + 0.5 * a[w] * dt, dt)
+    if model.grid.kind == "vp":
+        moving = vbar > 1e-6
+        pd_ = np.where(moving, model.power_rep_w, 0.0)
+        force = np.where(moving, pd_ / np.where(moving, vbar, 1.0), 0.0)
     lam = api._deliverable(pt, vbar, force, pd_, api.FEASIBILITY_GRID_W)
     requested = pd_.copy()
     force, pd_ = force * lam, pd_ * lam
-    dts = np.full(model.n, dt)
-    return CycleSteps(name="driver-model", time_s=dt * np.arange(model.n), dt_s=dts, v0_mps=vbar - 0.5 * acc * dt,
-                      v1_mps=vbar + 0.5 * acc * dt, vbar_mps=vbar, accel_mps2=acc, force_n=force, p_demand_w=pd_,
-                      p_demand_requested_w=requested, trace_misses=int((lam < 1.0).sum()), distance_m=0.0)
+    return CycleSteps(name="driver-model", time_s=dt * np.arange(model.n), dt_s=np.full(model.n, dt),
+                      v0_mps=vbar - 0.5 * acc * dt, v1_mps=vbar + 0.5 * acc * dt, vbar_mps=vbar, accel_mps2=acc,
+                      force_n=force, p_demand_w=pd_, p_demand_requested_w=requested,
+                      trace_misses=int((lam < 1.0).sum()), distance_m=0.0)
 
 
 def sdp_grid(pt: Powertrain, sdp_cfg) -> Grid:
