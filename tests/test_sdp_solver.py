@@ -159,3 +159,34 @@ def test_dp_not_above_sdp(trained, trip, mode):
     dp = Solver(pt, steps, ProblemConfig(), DPGridConfig(progress=False)).solve(r.keyoff)
     assert dp.cost_total <= sdp.cost_total
     assert sdp.cost_total <= 1.2 * dp.cost_total  # and not absurdly far (a broken policy is)
+
+
+def test_sdp_beats_ecms_and_rule_on_trips_sampled_from_its_chain(trained):
+    """On trips drawn from the chain the SDP optimised for, its mean cost (Eq. 10 + the key-off
+    cost, the criterion it minimises) is <= A-ECMS's and the rule's, within 2 standard errors of
+    the paired difference (24 trips). The controllers see the same steps; the SDP is causal."""
+    from hevems_cli.configs.simulate import EcmsConfig, RuleControllerConfig
+    from hevems_cli.controllers.ecms import ecms_policy
+    from hevems_cli.controllers.rule import rule_policy
+    from hevems_cli.model.api import rollout
+    from hevems_cli.sdp.problem import sampled_steps
+
+    pt, model, r = trained
+    prob = ProblemConfig()
+    rng = np.random.default_rng(7)
+    start = int(model.grid.index(0.0, 0.0, 0.0))
+    costs = {"sdp": [], "ecms": [], "rule": []}
+    for n in range(24):
+        steps = sampled_steps(pt, model, model.sample(rng, start, max_steps=1500), f"sampled{n}")
+        costs["sdp"].append(run(pt, steps, r, model.grid, 0.6, "reminimise").cost_total)
+        for name, pol in (("ecms", ecms_policy(EcmsConfig(), pt, steps, prob)),
+                          ("rule", rule_policy(RuleControllerConfig(), steps, pt.pe_max_w))):
+            df = rollout(pt, steps, pol, 0.6, prob.soc_ref, prob.delta)
+            assert df["feasible"].all()
+            costs[name].append(float(df["cost"].sum()) + float(r.keyoff.cost(df["soc_next"].iloc[-1])))
+    sdp = np.array(costs["sdp"])
+    for name in ("ecms", "rule"):
+        diff = sdp - np.array(costs[name])
+        se = diff.std(ddof=1) / np.sqrt(len(diff))
+        print(f"sdp - {name}: mean {diff.mean():.2f} g, se {se:.2f} g (sdp mean {sdp.mean():.1f} g)")
+        assert diff.mean() <= 2.0 * se

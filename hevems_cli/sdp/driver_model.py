@@ -199,7 +199,7 @@ def representatives(grid: StateGrid, seqs, speeds, accels, powers, accel_of=None
     if grid.kind == "va":
         a_rep = x_rep.copy()
     else:
-        a_rep = np.zeros(grid.n) if accel_of is None else np.array([accel_of(v, p) for v, p in zip(v_rep, x_rep)])
+        a_rep = np.zeros(grid.n) if accel_of is None else np.array([accel_of(v, p) for v, p in zip(v_rep, x_rep, strict=True)])
     p_rep = x_rep.copy() if grid.kind == "vp" else np.full(grid.n, np.nan)
     if len(seqs):
         w = np.concatenate(seqs)

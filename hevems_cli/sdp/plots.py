@@ -38,5 +38,6 @@ def plot_transitions(model: DriverModel, path: Path, title: str = "") -> Path:
     ax1.set_xlabel("speed [m/s]")
     ax1.set_ylabel(f"{second} [{unit}]")
     ax1.legend(loc="upper right", fontsize=7)
+    fig.subplots_adjust(wspace=0.5)
     fig.suptitle(title or f"Driver model: {len(model.trips)} trips, {int(model.visits.sum())} steps")
     return _save(fig, Path(path))

@@ -90,3 +90,15 @@ def build_state_tables(pt: Powertrain, model: DriverModel, grid: Grid) -> tuple[
     steps = state_steps(pt, model)
     grid, tables = build_tables(pt, steps, grid)
     return grid, tables, steps
+
+
+def sampled_steps(pt: Powertrain, model: DriverModel, seq: np.ndarray, name: str = "sampled") -> CycleSteps:
+    """A trip sampled from the chain (a state sequence) as the steps every controller runs on: each
+    step is its state's representative, exactly what the SDP optimises over."""
+    st = state_steps(pt, model)
+    seq = np.asarray(seq, dtype=np.int64)
+    return CycleSteps(name=name, time_s=model.dt_s * np.arange(len(seq)), dt_s=st.dt_s[seq], v0_mps=st.v0_mps[seq],
+                      v1_mps=st.v1_mps[seq], vbar_mps=st.vbar_mps[seq], accel_mps2=st.accel_mps2[seq],
+                      force_n=st.force_n[seq], p_demand_w=st.p_demand_w[seq],
+                      p_demand_requested_w=st.p_demand_requested_w[seq], trace_misses=0,
+                      distance_m=float(np.sum(st.vbar_mps[seq] * st.dt_s[seq])))
