@@ -6,34 +6,18 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.configs.sdp import SDPConfig
-from hevems_cli.cycles import load_cycle, resolve_cycle
+from hevems_cli.cycles import load_cycle
 from hevems_cli.dp.solver import Solver
-from hevems_cli.errors import HevError
 from hevems_cli.io import write_parquet_atomic
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain, model_hash
 from hevems_cli.numba_start import skip_blas_probe
-from hevems_cli.paths import CONF_DIR
 from hevems_cli.sdp import driver_model as dm
-from hevems_cli.sdp.cache import solve_cached
+from hevems_cli.sdp.cache import configured_solution, training_trips
 from hevems_cli.sdp.controller import run as run_controller
 from hevems_cli.tracking import StageRun
-
-
-def training_trips(cfg: SDPConfig) -> list[str]:
-    """`driver.trips`, else the `train` list of conf/split/`driver.split`.yaml."""
-    if cfg.driver.trips:
-        return [str(t) for t in cfg.driver.trips]
-    if not cfg.driver.split:
-        raise HevError("driver.trips: empty and no driver.split given: name the trips the chain is estimated from")
-    path = CONF_DIR / "split" / f"{cfg.driver.split}.yaml"
-    if not path.is_file():
-        raise HevError(f"driver.split: no split '{cfg.driver.split}' ({path} not found)")
-    return [str(t) for t in OmegaConf.load(path).train]
 
 
 def _compare(cfg: SDPConfig, pt, res, model, out_dir: Path, run: StageRun) -> dict:
@@ -57,11 +41,9 @@ def _compare(cfg: SDPConfig, pt, res, model, out_dir: Path, run: StageRun) -> di
 def run(cfg: SDPConfig, out_dir: Path, run: StageRun) -> dict:
     t0 = time.perf_counter()
     skip_blas_probe()
-    trips = training_trips(cfg)
-    cycles = [resolve_cycle(t, cfg.driver.catalog_dir) for t in trips]
+    trips = training_trips(cfg.driver)
     pt = build_powertrain(cfg.vehicle)
-    model, res, hit, key = solve_cached(cfg.vehicle, cycles, cfg.problem, cfg.driver, cfg.sdp,
-                                        use_cache=bool(cfg.sdp.cache))
+    model, res, hit, key = configured_solution(cfg.vehicle, cfg.problem, cfg.driver, cfg.sdp)
     dm.save(model, out_dir)
     run.log_artifact(out_dir / dm.ARTEFACT_JSON)
     run.log_artifact(out_dir / dm.ARTEFACT_NPZ)

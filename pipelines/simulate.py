@@ -27,6 +27,10 @@ def controller_policy(cfg: SimulateConfig, pt, steps):
     if cfg.controller.name == "ecms":
         policy = ecms_policy(cfg.ecms, pt, steps, cfg.problem)
         return policy, {"lambda0_g_per_soc": policy.lambda0_g_per_soc, "lambda0_source": cfg.ecms.lambda0_source}
+    if cfg.controller.name == "sdp":
+        from hevems_cli.sdp.controller import configured_policy  # numba kernels: only for this controller
+
+        return configured_policy(cfg, pt, steps)
     return rule_policy(cfg.controller, steps, pt.pe_max_w), {}
 
 

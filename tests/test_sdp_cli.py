@@ -21,9 +21,9 @@ ARGS = [f"driver.trips=[{','.join(TRIPS)}]", "sdp.soc_step=0.01", "sdp.pe_step_w
         "tracking.enabled=false"]
 
 
-def _hev(tmp_path, out, *args):
+def _hev(tmp_path, out, *args, stage="sdp"):
     env = dict(os.environ, HEV_NO_PROGRESS="1")
-    return subprocess.run([HEV, "sdp", *ARGS, f"hydra.run.dir={out}", *args], cwd=tmp_path, env=env,
+    return subprocess.run([HEV, stage, *ARGS, f"hydra.run.dir={out}", *args], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=300)
 
 
@@ -44,3 +44,10 @@ def test_cli_outputs_and_cache(tmp_path):
     assert r2.returncode == 0, r2.stderr
     s2 = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert s2["cache_hit"] and s2["sdp_cost_total"] == s["sdp_cost_total"]
+
+    # controller=sdp in hev simulate: the same cached solution, the same trajectory
+    r3 = _hev(tmp_path, tmp_path / "sim", "controller=sdp", "plots=false", stage="simulate")
+    assert r3.returncode == 0, r3.stderr
+    s3 = json.loads((tmp_path / "sim" / "summary.json").read_text())
+    assert s3["controller"] == "sdp" and s3["sdp_cache_hit"]
+    assert s3["fuel_g"] == s["sdp_fuel_g"] and s3["soc_final"] == s["sdp_soc_final"]

@@ -15,11 +15,13 @@ from hevems_cli.configs.common import (
     check_problem_window,
 )
 from hevems_cli.configs.dp import DPGridConfig
+from hevems_cli.configs.sdp import DriverConfig, SDPGridConfig
 
 
 class ControllerName(StrEnum):
     rule = "rule"  # the charge-sustaining rule (hevems_cli/controllers/rule.py)
     ecms = "ecms"  # adaptive ECMS (hevems_cli/controllers/ecms.py, the top-level `ecms` node)
+    sdp = "sdp"  # the shortest-path SDP's causal policy (hevems_cli/sdp, the top-level `driver` and `sdp` nodes)
 
 
 @dataclass
@@ -75,6 +77,8 @@ class SimulateConfig:
     # controller.name (rule | ecms) picks the controller; the rule's parameters are controller.*
     controller: RuleControllerConfig = field(default_factory=RuleControllerConfig)
     ecms: EcmsConfig = field(default_factory=EcmsConfig)
+    driver: DriverConfig = field(default_factory=DriverConfig)
+    sdp: SDPGridConfig = field(default_factory=SDPGridConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     plots: bool = True
 

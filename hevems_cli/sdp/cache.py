@@ -22,8 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from hevems_cli.dp.problem import Grid
+from hevems_cli.errors import HevError
 from hevems_cli.io import write_json_atomic
 from hevems_cli.model.build import build_powertrain, model_hash
+from hevems_cli.paths import CONF_DIR
 from hevems_cli.sdp import driver_model as dm
 from hevems_cli.sdp.problem import make_keyoff
 from hevems_cli.sdp.solver import SDPResult, solve
@@ -113,3 +115,25 @@ def solve_cached(vehicle_cfg, cycles, problem, driver_cfg, sdp_cfg, *, use_cache
     if use_cache:
         _store(folder, model, res)
     return model, res, False, key
+
+
+def training_trips(driver_cfg) -> list[str]:
+    """`driver.trips`, else the `train` list of conf/split/`driver.split`.yaml."""
+    if driver_cfg.trips:
+        return [str(t) for t in driver_cfg.trips]
+    if not driver_cfg.split:
+        raise HevError("driver.trips: empty and no driver.split given: name the trips the chain is estimated from")
+    path = CONF_DIR / "split" / f"{driver_cfg.split}.yaml"
+    if not path.is_file():
+        raise HevError(f"driver.split: no split '{driver_cfg.split}' ({path} not found)")
+    from omegaconf import OmegaConf
+
+    return [str(t) for t in OmegaConf.load(path).train]
+
+
+def configured_solution(vehicle_cfg, problem, driver_cfg, sdp_cfg) -> tuple[dm.DriverModel, SDPResult, bool, str]:
+    """`solve_cached` on the trips the config names (what `hev sdp` and controller=sdp use)."""
+    from hevems_cli.cycles import resolve_cycle
+
+    cycles = [resolve_cycle(t, driver_cfg.catalog_dir) for t in training_trips(driver_cfg)]
+    return solve_cached(vehicle_cfg, cycles, problem, driver_cfg, sdp_cfg, use_cache=bool(sdp_cfg.cache))

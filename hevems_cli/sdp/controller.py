@@ -119,3 +119,38 @@ def run(pt, steps, result, states, soc0, mode: str = "reminimise", fuel_density_
     if mode == "table":
         return run_table(pt, steps, result, states, soc0, fuel_density_kgpl)
     raise HevError(f"sdp.policy: '{mode}' is not one of reminimise, table")
+
+
+def reminimise_policy(pt: Powertrain, steps: CycleSteps, result: SDPResult, states: StateGrid):
+    """`policy(k, soc) -> P_e` for `model.api.rollout`: `run_reminimise`'s choice at the actual SoC
+    (a power feasible there, so the rollout's projection keeps it)."""
+    grid, t = build_tables(pt, steps, result.grid)
+    wk = states.index(steps.vbar_mps, steps.accel_mps2, steps.p_demand_w)
+    k_ = result.keyoff
+    args = (float(pt.soc_min), float(pt.soc_max), result.soc_ref, result.delta, k_.g_per_soc, k_.weight_g,
+            k_.soc_target)
+
+    def policy(k: int, soc: float) -> float:
+        one = slice(k, k + 1)
+        ptr = t.act_ptr[k:k + 2] - t.act_ptr[k]
+        idx = t.act_idx[t.act_ptr[k]:t.act_ptr[k + 1]].copy()
+        jsel, _, _ = _forward(result.EJ, result.p_end, wk[one], float(soc), grid.soc0, grid.dsoc, t.fuel_g[one],
+                              t.dsoc[one], t.braking[one], ptr, idx, *args)
+        return float(grid.pe_w[jsel[0]])
+
+    return policy
+
+
+def configured_policy(cfg, pt: Powertrain, steps: CycleSteps):
+    """(policy, summary fields) of controller=sdp: the cached SDP of `cfg.driver` / `cfg.sdp`."""
+    from hevems_cli.sdp.cache import configured_solution
+
+    model, result, hit, key = configured_solution(cfg.vehicle, cfg.problem, cfg.driver, cfg.sdp)
+    mode = str(cfg.sdp.policy)
+    if mode == "reminimise":
+        policy = reminimise_policy(pt, steps, result, model.grid)
+    elif mode == "table":
+        policy = table_policy(result, model.grid, steps)
+    else:
+        raise HevError(f"sdp.policy: '{mode}' is not one of reminimise, table")
+    return policy, {"sdp_policy": mode, "sdp_cache_key": key, "sdp_cache_hit": hit, "sdp_trips": len(model.trips)}
