@@ -56,11 +56,11 @@ class StateGrid:
 
     def __post_init__(self) -> None:
         if self.kind not in STATE_KINDS:
-            raise HevError(f"sdp.driver.kind: '{self.kind}' is not one of {', '.join(STATE_KINDS)}")
+            raise HevError(f"driver.kind: '{self.kind}' is not one of {', '.join(STATE_KINDS)}")
         for name in ("speed_step_mps", "speed_max_mps", "power_step_w", "power_max_w", "accel_step_mps2",
                      "accel_max_mps2"):
             if not getattr(self, name) > 0.0:
-                raise HevError(f"sdp.driver.{name}: must be > 0, got {getattr(self, name)}")
+                raise HevError(f"driver.{name}: must be > 0, got {getattr(self, name)}")
 
     @property
     def _x(self) -> tuple[float, float]:
@@ -215,7 +215,7 @@ def representatives(grid: StateGrid, seqs, speeds, accels, powers, accel_of=None
 def smooth(C, e, n, P0, p0_end, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """(P, p_end) of the module docstring."""
     if not alpha > 0.0:
-        raise HevError(f"sdp.driver.alpha: must be > 0 (a never-visited state needs a prior), got {alpha}")
+        raise HevError(f"driver.alpha: must be > 0 (a never-visited state needs a prior), got {alpha}")
     p_end = (e + alpha * p0_end) / (n + alpha)
     go_on = C + alpha * (1.0 - p0_end)[:, None] * P0
     tot = go_on.sum(axis=1, keepdims=True)
