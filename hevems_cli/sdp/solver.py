@@ -110,7 +110,8 @@ def _iterate(sweep, J, G, tol, max_iter, progress, every=10) -> tuple[np.ndarray
     chain), and stops when max(G (hi - lo)) <= tol: every J is then within tol of J*."""
     history, res, width, it = [], np.inf, np.inf, 0
     t0 = time.perf_counter()
-    with tqdm(total=max_iter, desc="SDP value iteration", unit="sweep", disable=not progress, leave=False) as bar:
+    # no total: the sweep count is unknown; the postfix has the bound and an ETA from its decay
+    with tqdm(desc="SDP value iteration", unit="sweep", disable=not progress, leave=False) as bar:
         while it < max_iter:
             Jn, res = sweep(J)
             it += 1
