@@ -47,10 +47,7 @@ def code_hash() -> str:
 
 
 def driver_grid(driver_cfg) -> dm.StateGrid:
-    return dm.StateGrid(kind=str(driver_cfg.kind), speed_step_mps=float(driver_cfg.speed_step_mps),
-                        speed_max_mps=float(driver_cfg.speed_max_mps), power_step_w=float(driver_cfg.power_step_w),
-                        power_max_w=float(driver_cfg.power_max_w), accel_step_mps2=float(driver_cfg.accel_step_mps2),
-                        accel_max_mps2=float(driver_cfg.accel_max_mps2))
+    return dm.StateGrid.from_config(driver_cfg)
 
 
 def cache_key(vehicle_cfg, cycles, problem, driver_cfg, sdp_cfg) -> str:

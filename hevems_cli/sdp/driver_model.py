@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hevems_cli.configs.sdp import DriverConfig
 from hevems_cli.errors import HevError
 from hevems_cli.io import atomic_write, write_json_atomic
 
@@ -38,6 +39,7 @@ ARRAYS = ("P", "p_end", "counts", "ends", "visits", "speed_rep_mps", "accel_rep_
 
 
 STATE_KINDS = ("vp", "va")
+GRID_FIELDS = ("speed_step_mps", "speed_max_mps", "power_step_w", "power_max_w", "accel_step_mps2", "accel_max_mps2")
 
 
 @dataclass(frozen=True)
@@ -46,19 +48,24 @@ class StateGrid:
     the step's power demand P_d (kind "vp", bins of power_step_w up to +-power_max_w) or its
     acceleration (kind "va", bins of accel_step_mps2 up to +-accel_max_mps2)."""
 
-    kind: str = "vp"
-    speed_step_mps: float = 2.0
-    speed_max_mps: float = 36.0
-    power_step_w: float = 4000.0
-    power_max_w: float = 20000.0
-    accel_step_mps2: float = 0.5
-    accel_max_mps2: float = 2.5
+    # the defaults are the config's (`driver.*`): one source
+    kind: str = DriverConfig.kind
+    speed_step_mps: float = DriverConfig.speed_step_mps
+    speed_max_mps: float = DriverConfig.speed_max_mps
+    power_step_w: float = DriverConfig.power_step_w
+    power_max_w: float = DriverConfig.power_max_w
+    accel_step_mps2: float = DriverConfig.accel_step_mps2
+    accel_max_mps2: float = DriverConfig.accel_max_mps2
+
+    @classmethod
+    def from_config(cls, driver_cfg) -> StateGrid:
+        """The grid of a `driver` config node (typed or DictConfig)."""
+        return cls(kind=str(driver_cfg.kind), **{f: float(getattr(driver_cfg, f)) for f in GRID_FIELDS})
 
     def __post_init__(self) -> None:
         if self.kind not in STATE_KINDS:
             raise HevError(f"driver.kind: '{self.kind}' is not one of {', '.join(STATE_KINDS)}")
-        for name in ("speed_step_mps", "speed_max_mps", "power_step_w", "power_max_w", "accel_step_mps2",
-                     "accel_max_mps2"):
+        for name in GRID_FIELDS:
             if not getattr(self, name) > 0.0:
                 raise HevError(f"driver.{name}: must be > 0, got {getattr(self, name)}")
 
