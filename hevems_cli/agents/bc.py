@@ -54,7 +54,7 @@ class BC:
         self.replay.add(t.obs[m], target, t.reward[m], t.next_obs[m], t.done[m], target)
 
     def ready(self) -> bool:
-        return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
+        return self.replay.ready(self.cfg)
 
     def update(self, rng: np.random.Generator, progress: float) -> dict[str, float]:
         batch = self.replay.sample(self.cfg.batch_size, rng)

@@ -81,12 +81,11 @@ class DQL:
         self.replay.add(t.obs[m], self.level_index(t.action[m]), t.reward[m], t.next_obs[m], t.done[m])
 
     def ready(self) -> bool:
-        return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
+        return self.replay.ready(self.cfg)
 
     def update(self, rng: np.random.Generator, progress: float) -> dict:
         c = self.cfg
-        beta = c.per_beta0 + (1.0 - c.per_beta0) * min(1.0, progress)
-        batch = self.replay.sample(c.batch_size, rng, beta)
+        batch = self.replay.sample_annealed(c, rng, progress)
         obs = torch.as_tensor(batch.obs)
         a = torch.as_tensor(batch.action).long()
         next_obs = torch.as_tensor(batch.next_obs)

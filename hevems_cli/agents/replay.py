@@ -95,6 +95,16 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.n_permanent + self.n_ring
 
+    def ready(self, cfg) -> bool:
+        """Whether an agent of config `cfg` (learning_starts, batch_size) may learn from it yet."""
+        return len(self) >= max(cfg.learning_starts, cfg.batch_size)
+
+    def sample_annealed(self, cfg, rng: np.random.Generator, progress: float) -> ReplaySamples:
+        """`sample` of cfg.batch_size, the importance exponent annealed from cfg.per_beta0 to 1 over
+        training (`progress` in [0, 1]; only prioritised replay uses it)."""
+        beta = cfg.per_beta0 + (1.0 - cfg.per_beta0) * min(1.0, progress)
+        return self.sample(cfg.batch_size, rng, beta)
+
     def _valid_rows(self) -> np.ndarray:
         return np.concatenate([np.arange(self.n_permanent), self.permanent + np.arange(self.n_ring)])
 

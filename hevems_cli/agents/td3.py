@@ -171,14 +171,13 @@ class TD3:
                 self.replay.preload(r["obs"], r["action"], r["reward"], r["next_obs"], r["done"], r["expert"], r["steps"])
 
     def ready(self) -> bool:
-        return len(self.replay) >= max(self.cfg.learning_starts, self.cfg.batch_size)
+        return self.replay.ready(self.cfg)
 
     # ---------------------------------------------------------------- learning
     def update(self, rng: np.random.Generator, progress: float) -> dict:
         """One critic step; every `policy_delay`-th update also an actor step and the soft target updates."""
         c = self.cfg
-        beta = c.per_beta0 + (1.0 - c.per_beta0) * min(1.0, progress)
-        batch = self.replay.sample(c.batch_size, rng, beta)
+        batch = self.replay.sample_annealed(c, rng, progress)
         obs = torch.as_tensor(batch.obs)
         td = self._critic_step(obs, batch)
         self.n_updates += 1
