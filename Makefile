@@ -62,6 +62,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/hev bench dp
+	$(BIN)/hev bench sdp
 	$(BIN)/hev bench ingest
 	$(BIN)/hev bench train --quick
 	$(BIN)/hev bench eval

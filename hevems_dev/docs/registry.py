@@ -38,6 +38,7 @@ BLOCKS = (
     Block("ecms-grid-step", "docs/controllers.md", producers.ecms_grid_step, kind=SLOW),
     Block("bench-ingest", "BENCHMARKS.md", producers.bench("ingest"), kind=SLOW, rel_tol=None),
     Block("bench-dp", "BENCHMARKS.md", producers.bench("dp"), kind=SLOW, rel_tol=None),
+    Block("bench-sdp", "BENCHMARKS.md", producers.bench("sdp"), kind=SLOW, rel_tol=None),
     Block("bench-eval", "BENCHMARKS.md", producers.bench("eval"), kind=SLOW, rel_tol=None),
     Block("bench-train", "BENCHMARKS.md", producers.bench("train"), kind=SLOW, rel_tol=None),
     Block("bench-scale", "BENCHMARKS.md", producers.bench("scale"), kind=SLOW, rel_tol=None),
