@@ -12,12 +12,14 @@ reference of the same sweep, and the whole `hev sdp` on the training split.
    the share of (state, SoC) where both pick the same engine power.
 2. `hev sdp` in a fresh process on the training split, cold: a new `sdp.cache_dir` (so the chain
    is estimated and the value iteration runs) and a new MLflow store, tracking as by default, the
-   comparison with DP on `cycle` included; numba's on-disk cache is warm (a first sweep of part 1
-   filled it). Wall seconds against the 60 s target (issue 26), with the value iteration's
-   sweeps, residual max |J' - J| and bound on |J - J*| from its summary.json.
+   comparison with DP on `cycle` included; twice, sharing a new NUMBA_CACHE_DIR: first numba's
+   cache cold (every jitted function compiled, as on a first run after install), then warm (as the
+   first run left it). Wall seconds of each against the 60 s target (issue 26), with the value
+   iteration's sweeps, residual max |J' - J| and bound on |J - J*| from its summary.json.
 
 --quick (for the tests): three trips at `sdp.soc_step=0.01 sdp.pe_step_w=2000`, fewer sweeps,
-and `hev sdp` on the same three trips and grids with `sdp.tol_g=0.5` (the target not judged).
+and one `hev sdp` (numba's default cache) on the same three trips and grids with `sdp.tol_g=0.5`
+(the target not judged).
 """
 
 from __future__ import annotations
@@ -106,17 +108,18 @@ def sweep_table(fig: dict, size: dict, same: dict) -> list[str]:
     ]
 
 
-def end_to_end_lines(e2e: dict, target_s: float | None) -> list[str]:
-    """`hev sdp`'s lines: the command, wall seconds against the target, the value iteration's figures."""
-    verdict = "-" if target_s is None else f"{e2e['wall_s'] <= target_s} (<= {target_s:.0f} s)"
-    return [
-        f"command: {e2e['command']}",
-        f"{'wall_s':>7} {'target':>16} {'sweeps':>7} {'vi_s':>6} {'residual_g':>11} {'bound_g':>8} {'converged':>9} "
-        f"{'stage_s':>7}",
-        f"{e2e['wall_s']:>7.1f} {verdict:>16} {cell(e2e['iterations']):>7} {cell(e2e['kernel_s'], 1):>6} "
-        f"{e2e['residual_g']:>11.2e} {cell(e2e['error_bound_g'], 3):>8} {cell(e2e['converged']):>9} "
-        f"{cell(e2e['stage_s'], 1):>7}",
-    ]
+def end_to_end_lines(runs: list[dict], target_s: float | None) -> list[str]:
+    """`hev sdp`'s lines: the command (the same for every run), then a row per run: numba's cache,
+    wall seconds against the target, the value iteration's figures."""
+    lines = [f"command: {runs[0]['command']}",
+             f"{'numba cache':<12} {'wall_s':>7} {'target':>16} {'sweeps':>7} {'vi_s':>6} {'residual_g':>11} "
+             f"{'bound_g':>8} {'converged':>9} {'stage_s':>7}"]
+    for e2e in runs:
+        verdict = "-" if target_s is None else f"{e2e['wall_s'] <= target_s} (<= {target_s:.0f} s)"
+        lines.append(f"{e2e['numba_cache']:<12} {e2e['wall_s']:>7.1f} {verdict:>16} {cell(e2e['iterations']):>7} "
+                     f"{cell(e2e['kernel_s'], 1):>6} {e2e['residual_g']:>11.2e} {cell(e2e['error_bound_g'], 3):>8} "
+                     f"{cell(e2e['converged']):>9} {cell(e2e['stage_s'], 1):>7}")
+    return lines
 
 
 # ---------------------------------------------------------------- the measurements
@@ -175,13 +178,16 @@ def _same(numba_sweep, numpy_sweep, J) -> dict:
             "policy_agree": float(np.mean(polb == numpy_sweep.pol)), "finite_J": float(np.mean(np.isfinite(Jb)))}
 
 
-def _end_to_end(s: Setup) -> dict:
-    """`hev sdp` as a user types it (plus its overrides), in a fresh process: new cache dir, new store."""
+def _end_to_end(s: Setup, numba_dir: str | None, label: str) -> dict:
+    """`hev sdp` as a user types it (plus its overrides), in a fresh process: new cache dir, new
+    store; numba's cache in `numba_dir` (NUMBA_CACHE_DIR; None: numba's default, beside the sources)."""
     hev = str(Path(sys.executable).with_name("hev"))
     with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as tmp:
         run_dir = Path(tmp, "run")
         args = ["sdp", *s.hev_args, f"sdp.cache_dir={tmp}/cache", f"hydra.run.dir={run_dir}"]
         env = dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp}/mlflow.db", HEV_NO_PROGRESS="1")
+        if numba_dir is not None:
+            env["NUMBA_CACHE_DIR"] = numba_dir
         t0 = time.perf_counter()
         r = subprocess.run([hev, *args], cwd=tmp, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
@@ -190,9 +196,16 @@ def _end_to_end(s: Setup) -> dict:
         summ = json.loads((run_dir / "summary.json").read_text())
         _wait_recorded(run_dir)
     shown = ["hev", "sdp", *s.hev_args, "sdp.cache_dir=<new empty folder>"]
-    return {"command": " ".join(shown), "wall_s": wall, "stage_s": summ.get("wall_s"),
+    return {"command": " ".join(shown), "numba_cache": label, "wall_s": wall, "stage_s": summ.get("wall_s"),
             **{k: summ.get(k) for k in ("trips", "iterations", "kernel_s", "residual_g", "error_bound_g",
                                         "converged", "tables_s", "cache_hit")}}
+
+
+def _end_to_end_runs(s: Setup, quick: bool) -> list[dict]:
+    if quick:
+        return [_end_to_end(s, None, "default")]
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as numba_dir:
+        return [_end_to_end(s, numba_dir, "cold"), _end_to_end(s, numba_dir, "warm")]
 
 
 def _wait_recorded(run_dir: Path) -> None:
@@ -226,20 +239,24 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
     for line in sweep_table(fig, size, same):
         print(line)
 
-    print(f"\n`hev sdp` end to end, {'training split' if not quick else f'--quick: {len(QUICK_TRIPS)} trips'}: a fresh process, a new "
-          "sdp.cache_dir and MLflow store (cold), numba's cache warm")
-    e2e = _end_to_end(s)
+    where = f"--quick: {len(QUICK_TRIPS)} trips" if quick else "training split"
+    numba_runs = ("numba's default cache" if quick else "numba's cache first cold (a new NUMBA_CACHE_DIR, as on a "
+                  "first run after install), then warm (the same folder, as the first run left it)")
+    print(f"\n`hev sdp` end to end, {where}: one run each in a fresh process with a new sdp.cache_dir and MLflow "
+          f"store (SDP cold); {numba_runs}")
+    runs = _end_to_end_runs(s, quick)
     target = None if quick else TARGET_S
-    for line in end_to_end_lines(e2e, target):
+    for line in end_to_end_lines(runs, target):
         print(line)
     load1 = os.getloadavg()
-    ok = "-" if target is None else str(e2e["wall_s"] <= target)
-    print(f"\ntargets: hev sdp on the training split <= {TARGET_S:.0f} s: {ok} ({e2e['wall_s']:.1f} s); "
+    walls = ", ".join(f"{e['wall_s']:.1f} s numba cache {e['numba_cache']}" for e in runs)
+    ok = "-" if target is None else " / ".join(str(e["wall_s"] <= target) for e in runs)
+    print(f"\ntargets: hev sdp on the training split <= {TARGET_S:.0f} s: {ok} ({walls}); "
           f"numba = numpy: {same['max_abs_diff_J_g']:.3g} g max |J'| difference")
     print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
 
     figures = {"machine": _machine(), "command": command, "quick": quick, "load_average_before": load0,
-               "load_average_after": load1, **size, "sweep": fig, "same": same, "end_to_end": e2e,
+               "load_average_after": load1, **size, "sweep": fig, "same": same, "end_to_end": runs,
                "target_s": target}
     if json_path:
         write_json_atomic(Path(json_path), figures)

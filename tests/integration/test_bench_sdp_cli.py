@@ -22,9 +22,11 @@ def test_bench_sdp_quick_table_and_same_values(tmp_path):
     rows = {ln.split()[0]: ln.split() for ln in lines if ln.split()[:1] in (["numba"], ["numpy"])}
     assert set(rows) == {"numba", "numpy"}
     assert rows["numpy"][-1] == "1.0"  # the reference's own ratio
-    e2e = next(i for i, ln in enumerate(lines) if ln.startswith(" wall_s"))
+    e2e = next(i for i, ln in enumerate(lines) if ln.startswith("numba cache "))
     assert lines[e2e - 1].startswith("command: hev sdp driver.trips=[")
-    assert len(lines[e2e + 1].split()) == len(lines[e2e].split())  # '-': no target with --quick
+    # one run with --quick, numba's default cache, no target judged: one cell per column
+    assert lines[e2e + 1].split()[:1] == ["default"] and len(lines[e2e + 1].split()) == len(lines[e2e].split()) - 1
+    assert lines[e2e + 2] == ""
     assert any(ln.startswith("targets: ") for ln in lines)
 
     fig = json.loads(out.read_text())
@@ -36,6 +38,6 @@ def test_bench_sdp_quick_table_and_same_values(tmp_path):
     same = fig["same"]
     assert same["max_abs_diff_J_g"] < 1e-8 and same["max_abs_diff_EJ_g"] < 1e-8 and same["inf_mismatch"] == 0
     assert same["policy_agree"] > 0.999 and same["finite_J"] == 1.0
-    e = fig["end_to_end"]
+    (e,) = fig["end_to_end"]
     assert e["trips"] == 3 and e["converged"] and not e["cache_hit"] and e["error_bound_g"] <= 0.5
     assert 0 < e["stage_s"] < e["wall_s"]

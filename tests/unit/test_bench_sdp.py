@@ -45,19 +45,24 @@ def test_sweep_table_shows_ms_per_sweep_and_the_ratio_on_the_numba_row():
     assert "max |J'_numba - J'_numpy| = 0 g" in lines[4] and "100.00% of (state, SoC)" in lines[4]
 
 
-E2E = {"command": "hev sdp sdp.cache_dir=<new empty folder>", "wall_s": 41.04, "stage_s": 30.0, "iterations": 1130,
+E2E = {"command": "hev sdp sdp.cache_dir=<new empty folder>", "numba_cache": "warm", "wall_s": 41.04, "stage_s": 30.0, "iterations": 1130,
        "kernel_s": 8.8, "residual_g": 6.04e-05, "error_bound_g": 0.09, "converged": True}
 
 
 @pytest.mark.parametrize(("wall_s", "verdict"), [(41.04, "True"), (60.0, "True"), (60.5, "False")])
 def test_end_to_end_row_judges_the_60_s_target(wall_s, verdict):
-    lines = sdp.end_to_end_lines({**E2E, "wall_s": wall_s}, sdp.TARGET_S)
-    assert lines[0] == "command: hev sdp sdp.cache_dir=<new empty folder>"
+    lines = sdp.end_to_end_lines([{**E2E, "wall_s": wall_s}], sdp.TARGET_S)
+    assert len(lines) == 3 and lines[0] == "command: hev sdp sdp.cache_dir=<new empty folder>"
     head, row = lines[1].split(), lines[2].split()
-    assert head == ["wall_s", "target", "sweeps", "vi_s", "residual_g", "bound_g", "converged", "stage_s"]
-    assert row == [f"{wall_s:.1f}", verdict, "(<=", "60", "s)", "1130", "8.8", "6.04e-05", "0.090", "True", "30.0"]
+    assert head == ["numba", "cache", "wall_s", "target", "sweeps", "vi_s", "residual_g", "bound_g", "converged",
+                    "stage_s"]
+    assert row == ["warm", f"{wall_s:.1f}", verdict, "(<=", "60", "s)", "1130", "8.8", "6.04e-05", "0.090", "True",
+                   "30.0"]
 
 
-def test_end_to_end_row_without_a_target_says_so():
-    row = sdp.end_to_end_lines(E2E, None)[2].split()
-    assert row[:2] == ["41.0", "-"]
+def test_end_to_end_has_one_row_per_run_and_no_verdict_without_a_target():
+    lines = sdp.end_to_end_lines([{**E2E, "numba_cache": "cold", "wall_s": 70.2}, E2E], None)
+    assert len(lines) == 4
+    assert lines[2].split()[:3] == ["cold", "70.2", "-"] and lines[3].split()[:3] == ["warm", "41.0", "-"]
+    # the columns line up with the header: each row as wide as it
+    assert {len(ln) for ln in lines[1:]} == {len(lines[1])}
