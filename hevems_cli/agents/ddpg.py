@@ -1,6 +1,7 @@
-"""The old import path of DDPG's pieces (`hevems_cli.bench.eval` and tools/ import from here):
-the networks are in `agents.networks`, the action map in `agents.action_map`, and DDPG is the
-settings of `agents.td3.TD3` (twin_critics=false, target_noise_std=0, policy_delay=1)."""
+"""The old import path of DDPG's pieces (`hevems_cli.bench.eval` and
+tests/integration/test_eval_pipeline.py import `Actor` from here): the networks are in
+`agents.networks`, the action map in `agents.action_map`, and DDPG is the settings of
+`agents.td3.TD3` (twin_critics=false, target_noise_std=0, policy_delay=1)."""
 
 from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.networks import SATURATION, TANH_AT_SATURATION, Actor, Critic, mlp, squash
