@@ -18,7 +18,7 @@ import pandas as pd
 
 from hevems_cli.catalog import trip_relpath
 from hevems_cli.configs.ingest import Reader, SourceConfig, VehicleIdFrom
-from hevems_cli.ingest import resample as rs
+from hevems_cli.ingest import resample
 from hevems_cli.ingest.readers import read_log
 from hevems_cli.ingest.segment import Piece, keep, segment
 from hevems_cli.ingest.units import CHECK_ONLY
@@ -86,9 +86,9 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
     dt = src.resample_dt_s
     seg = src.segment
     t_a, t_b = float(tv[p.i0]), float(tv[p.i1])
-    g = rs.grid(t_a, t_b, dt)
+    g = resample.grid(t_a, t_b, dt)
     ts, vs = tv[p.i0:p.i1 + 1], vv[p.i0:p.i1 + 1]
-    speed = np.maximum(rs.resample(ts, vs, g, dt, clean.period_s), 0.0)
+    speed = np.maximum(resample.resample(ts, vs, g, dt, clean.period_s), 0.0)
     frame = {"time_s": g - g[0], "speed_mps": speed,
              "accel_mps2": np.gradient(speed, dt) if len(g) > 1 else np.zeros(1)}
     frame["distance_m"] = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
@@ -101,7 +101,7 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
     channel_repairs = 0
     for key in sorted(clean.channels):
         y = clean.channels[key][lo:hi]
-        vals, gaps, rep = rs.resample_channel(t_rows, y, g, dt, clean.period_s, seg.repair_max_s)
+        vals, gaps, rep = resample.resample_channel(t_rows, y, g, dt, clean.period_s, seg.repair_max_s)
         if key in CHECK_ONLY:
             logged[key] = vals
             continue

@@ -271,12 +271,12 @@ def estimate(cycles, grid: StateGrid | None = None, *, alpha: float = 1.0, pt=No
 
 def _accel_of(pt):
     """(v, P_d) -> the acceleration at which the vehicle demands P_d at speed v (0 at standstill)."""
-    from hevems_cli.model import powertrain as K
+    from hevems_cli.model import powertrain
 
     def accel(v: float, p_w: float) -> float:
         if v <= 1e-6:
             return 0.0
-        f_road = K.wheel_demand(pt, v, v, 1.0)[2]
+        f_road = powertrain.wheel_demand(pt, v, v, 1.0)[2]
         return float((p_w / v - f_road) / pt.mass_kg)
 
     return accel

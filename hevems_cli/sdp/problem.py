@@ -21,8 +21,7 @@ import numpy as np
 
 from hevems_cli.dp.problem import Grid, Tables, Terminal, build_tables, make_grid
 from hevems_cli.errors import HevError
-from hevems_cli.model import api
-from hevems_cli.model import powertrain as K
+from hevems_cli.model import api, powertrain
 from hevems_cli.model.api import CycleSteps
 from hevems_cli.model.powertrain import Powertrain
 from hevems_cli.sdp.driver_model import DriverModel
@@ -60,7 +59,7 @@ def state_steps(pt: Powertrain, model: DriverModel) -> CycleSteps:
     v, a, dt = model.speed_rep_mps, model.accel_rep_mps2, model.dt_s
     vbar, acc, force, pd_ = (np.empty(model.n) for _ in range(4))
     for w in range(model.n):
-        vbar[w], acc[w], force[w], pd_[w] = K.wheel_demand(pt, v[w] - 0.5 * a[w] * dt, v[w] + 0.5 * a[w] * dt, dt)
+        vbar[w], acc[w], force[w], pd_[w] = powertrain.wheel_demand(pt, v[w] - 0.5 * a[w] * dt, v[w] + 0.5 * a[w] * dt, dt)
     if model.grid.kind == "vp":
         moving = vbar > 1e-6
         pd_ = np.where(moving, model.power_rep_w, 0.0)
