@@ -22,8 +22,8 @@ def greedy_eval(agent, td: TrainingData, spec, cfg) -> list[dict]:
     fuel, reward = np.zeros(c), np.zeros(c)
     dead = np.zeros(c, bool)
     while env.active.any():
-        request, _ = agent.act(obs, np.zeros(c), None, explore=False)
-        obs, r, _, _, f = env.step(request)
+        action, _ = agent.act(obs, np.zeros(c), None, explore=False)
+        obs, r, _, _, f = env.step(action)
         fuel += f
         reward += r
         dead |= env.dead_end
