@@ -1,13 +1,13 @@
 """The layer rules of docs/ARCHITECTURE.md, checked on the source text (ast, nothing imported).
 
 hevems_cli/cli.py -> pipelines/ (the stage layer) -> the library in hevems_cli/ -> core.
-- no library module imports `pipelines` (any import form, `importlib` strings included);
+- no library module imports `hevems_pipelines` (any import form, `importlib` strings included);
 - no import cycle among the project's modules (top-level imports);
 - `MlflowClient(...)` is constructed in hevems_cli/tracking/store.py only;
-- `hydra._internal` is used by pipelines/hydra_internals.py only (tests and tools too);
+- `hydra._internal` is used by pipelines/hydra_internals.py only (the lab and the tests too);
 - no function is longer than 80 lines, except numba kernels (`@njit` / `@jit`);
 - the product (hevems_cli/, pipelines/) never imports the lab (hevems_dev/: docs generation, probes,
-  sample generators; not in the wheel), and the tests' shared fixtures do not import the benchmarks.
+  sample rewriting; not in the wheel), and the tests' shared fixtures do not import the benchmarks.
 Each test lists every offending file, so that one run shows all that is left to fix.
 """
 
@@ -232,9 +232,9 @@ HYDRA_RULE_EXEMPT = {"test_architecture.py", "test_hydra_internals.py"}
 
 
 def _scripts() -> dict[str, tuple[Path, ast.Module]]:
-    """The project's modules and its tests and tools, parsed."""
+    """The project's modules (the lab's included) and its tests, parsed."""
     out = dict(SOURCES)
-    for folder in ("tests", "tools"):
+    for folder in ("tests",):
         for path in sorted((REPO / folder).rglob("*.py")):
             if path.name not in HYDRA_RULE_EXEMPT:
                 out[f"{folder}:{path.relative_to(REPO)}"] = (path, ast.parse(path.read_text(), filename=str(path)))
