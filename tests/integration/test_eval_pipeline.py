@@ -155,7 +155,7 @@ def _policy_dir(root):
     """A policy folder in the train stage's own format (real Actor, seeded random weights)."""
     import torch
 
-    from hevems_cli.agents.ddpg import Actor
+    from hevems_cli.agents.networks import Actor
     from hevems_cli.agents.policy import save_policy
     from hevems_cli.configs.train import EnvConfig
     from hevems_cli.env.core import obs_spec
