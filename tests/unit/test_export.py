@@ -92,7 +92,8 @@ def test_raw_features_are_the_environment_observation_before_normalisation(steps
         assert np.allclose((raw - policy.spec.centre) / policy.spec.scale, obs)
 
 
-def test_export_cli_reads_a_policy_folder_and_rejects_a_bad_one(steps, tmp_path, capsys):
+def test_export_cli_reads_a_policy_folder_and_rejects_a_bad_one(steps, tmp_path, workdir, capsys):
+    """(workdir: the stage tracks to MLflow, so its store must not be the checkout's mlflow.db.)"""
     from hevems_cli.agents.policy import save_policy
     from hevems_cli.env.core import ObsSpec
 
