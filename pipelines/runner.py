@@ -23,7 +23,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import hydra
-from hevems_pipelines import hydra_internals
 from hydra import compose, initialize_config_dir, version
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
@@ -38,6 +37,7 @@ from hevems_cli.io import write_json_atomic
 from hevems_cli.paths import CONF_DIR
 from hevems_cli.tracking import liveness
 from hevems_cli.tracking.sweep import JOB_STATUS, SweepOutcome  # conf/hydra/default.yaml names it here
+from hevems_pipelines import hydra_internals
 
 log = logging.getLogger("hev")
 EXIT_BAD_INPUT = 2

@@ -57,8 +57,8 @@ def _time(decide, ks, socs, repeats: int) -> np.ndarray:
 
 
 def _policies():
-    from hevems_cli.agents.networks import Actor
     from hevems_cli.agents.dql import QNetwork
+    from hevems_cli.agents.networks import Actor
     from hevems_cli.agents.policy import Policy
     from hevems_cli.configs.train import DDPGConfig, DQLConfig, EnvConfig
     from hevems_cli.env.core import obs_spec

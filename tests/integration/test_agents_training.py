@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hevems_pipelines.train import train
 from numba import njit
 
 from hevems_cli.agents import load_policy
@@ -26,6 +25,7 @@ from hevems_cli.env import TrainingSet
 from hevems_cli.model import powertrain
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
+from hevems_pipelines.train import train
 
 # A 4-step problem: accelerating from 8 to 12 m/s (13-18 kW at the wheels), an engine of at most
 # 22 kW (so every engine power is feasible at every step), SoC_0 = 0.57 below SoC_ref = 0.6 and a

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hevems_pipelines import dp as pipeline
 
 from hevems_cli import tracking
 from hevems_cli.configs.common import CycleConfig, ProblemConfig, VehicleConfig
@@ -23,6 +22,7 @@ from hevems_cli.errors import InfeasibleCycleError
 from hevems_cli.model.api import TRAJECTORY_COLUMNS, prepare_steps
 from hevems_cli.model.build import build_powertrain
 from hevems_cli.tracking import StageRun
+from hevems_pipelines import dp as pipeline
 
 HEV = str(Path(sys.executable).with_name("hev"))
 SUMMARY_KEYS = {"fuel_g", "fuel_l_per_100km", "mpg", "soc_final", "cost_total", "soc_points", "action_points",

@@ -21,10 +21,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import torch
-from hevems_pipelines import runs as runs_stage
 
 from hevems_cli.bench import short_cycle_csv
 from hevems_cli.tracking import client, running_runs
+from hevems_pipelines import runs as runs_stage
 
 REPO = Path(__file__).resolve().parents[2]
 KILL_POINTS = int(os.environ.get("HEV_KILL_POINTS", "1"))

@@ -12,10 +12,10 @@ import sys
 
 import pandas as pd
 import pytest
-from hevems_pipelines.demo import AGENTS, DemoPlan, run_demo
 
 from hevems_cli import tracking
 from hevems_cli.paths import CONF_DIR, DATA_DIR
+from hevems_pipelines.demo import AGENTS, DemoPlan, run_demo
 
 COARSE = ["soc_step=0.002", "pe_step_w=1000"]
 

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from hevems_pipelines import runs as runs_stage
-from hevems_pipelines.runner import interruptible, sweep_variants
 
 from hevems_cli import tracking
 from hevems_cli.configs import compose_typed
 from hevems_cli.errors import HevError, StageInterrupted
+from hevems_pipelines import runs as runs_stage
+from hevems_pipelines.runner import interruptible, sweep_variants
 
 NO_TRACKING = "tracking.enabled=false"
 

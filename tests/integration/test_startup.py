@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hevems_pipelines import hydra_internals
 from typer.testing import CliRunner
 
 from hevems_cli import tracking
@@ -21,6 +20,7 @@ from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
 from hevems_cli.errors import HevError
 from hevems_cli.tracking import journal as tracking_journal
+from hevems_pipelines import hydra_internals
 
 HEV = [sys.executable, "-m", "hevems_cli.cli"]
 COARSE = ["dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.plots=false", "dp.cache=false"]
@@ -236,7 +236,6 @@ def test_the_stage_fast_path_hands_hydra_what_typer_hands_it(argv, monkeypatch):
     """`hev STAGE ...` skips Typer's command tree (cli.stage_argv): the same (stage, arguments)
     must reach `run_hydra` as through Typer's own parsing of the same command line."""
     import hevems_pipelines.runner
-
     from hevems_cli.cli import stage_argv
 
     seen = []

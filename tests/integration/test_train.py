@@ -13,8 +13,6 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-from hevems_pipelines.runner import interruptible
-from hevems_pipelines.train import train
 from typer.testing import CliRunner
 
 from hevems_cli.agents import load_policy
@@ -31,6 +29,8 @@ from hevems_cli.env.core import VecEnv
 from hevems_cli.errors import HevError, StageInterrupted
 from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
+from hevems_pipelines.runner import interruptible
+from hevems_pipelines.train import train
 
 runner = CliRunner()
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hydra
 import pytest
+
 from hevems_pipelines import hydra_internals
 
 

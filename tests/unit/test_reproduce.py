@@ -8,13 +8,13 @@ import json
 from pathlib import Path
 
 import pytest
-from hevems_pipelines import reproduce as reproduce_stage
 
 from hevems_cli.errors import HevError
 from hevems_cli.reproduce import plan as reproduce_plan
 from hevems_cli.reproduce.build import build_plan
 from hevems_cli.reproduce.collect import collect
 from hevems_cli.reproduce.profile import load_profile
+from hevems_pipelines import reproduce as reproduce_stage
 
 # a small profile: no multi-trip (its split may be absent), no peers
 SMALL = ["multi_trip.enabled=false", "peers.enabled=false", "sensitivity.enabled=false"]
