@@ -361,7 +361,7 @@ def test_a_store_failing_mid_run_is_one_line_and_keeps_the_outputs(workdir):
     ("dp", "dp.terminal=sometimes", "[hard, soft, free]"),
     ("dp", "dp.kernel=cuda", "[numba, numpy]"),
     ("simulate", "vehicle.battery_model=lookup", "[constant, table]"),
-    ("simulate", "controller.name=mpc", "[rule, ecms]"),
+    ("simulate", "controller.name=mpc", "[rule, ecms, sdp]"),
 ])
 def test_a_choice_outside_its_enum_is_one_line_naming_key_and_choices(workdir, stage, override, choices):
     res = _hev(stage, override, NO_TRACKING, cwd=workdir)

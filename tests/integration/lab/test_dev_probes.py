@@ -71,12 +71,21 @@ def test_variant_names_and_cycle_selection():
     assert _eval.cycle_args("/x/short.csv") == ["cycle=file", "cycle.path=/x/short.csv", "cycle.name=short"]
 
 
+@pytest.fixture
+def registry_restored():
+    """The probe registers its method into this process's registry, the very dict every module that
+    imported `BASELINES` holds (so it is restored in place, not swapped for a copy)."""
+    saved = dict(baselines.BASELINES)
+    yield baselines.BASELINES
+    baselines.BASELINES.clear()
+    baselines.BASELINES.update(saved)
+
+
 @pytest.mark.slow
-def test_signal_argmin_runs_hev_eval_with_its_method(tmp_path, monkeypatch):
+def test_signal_argmin_runs_hev_eval_with_its_method(tmp_path, monkeypatch, registry_restored):
     from hevems_cli.bench.harness import short_cycle_csv
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(baselines, "BASELINES", dict(baselines.BASELINES))  # the probe registers into this process's registry
     csv = short_cycle_csv(tmp_path)
     signal_argmin.main(["1,2000,0.0075"], cycles=[str(csv)], out=tmp_path / "runs")
     methods = json.loads((tmp_path / "runs" / "short" / "summary.json").read_text())["methods"]
