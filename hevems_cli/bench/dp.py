@@ -38,13 +38,20 @@ import numba
 import numpy as np
 
 from hevems_cli import tracking
-from hevems_cli.bench.harness import DEFAULT_REPEATS, machine, python, spread, spread_text, version
+from hevems_cli.bench.harness import (
+    DEFAULT_REPEATS,
+    machine,
+    python,
+    save_figures,
+    spread,
+    spread_text,
+    version,
+)
 from hevems_cli.configs.common import ProblemConfig, VehicleConfig
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.cycles import Cycle
 from hevems_cli.dp.problem import make_terminal
 from hevems_cli.dp.solver import Solver
-from hevems_cli.io import write_json_atomic
 from hevems_cli.model.api import prepare_steps
 from hevems_cli.model.build import build_powertrain
 
@@ -300,9 +307,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
         "startup_repeats": startup_repeats,
         "fit_s_per_step": float(a_step), "fit_s_per_evaluation": float(b_eval), "fit_max_rel_residual": resid,
     }
-    if json_path:
-        write_json_atomic(Path(json_path), figures)
-        print(f"wrote {json_path}")
+    save_figures(json_path, figures)
     return figures
 
 

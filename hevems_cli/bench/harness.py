@@ -103,6 +103,15 @@ def cell(x, nd: int = 1) -> str:
 # ---------------------------------------------------------------- timing and inputs
 
 
+def save_figures(json_path: str | None, figures: dict) -> None:
+    """`--json PATH`: the bench's figures written atomically, and the path said on stdout."""
+    if json_path:
+        from hevems_cli.io import write_json_atomic
+
+        write_json_atomic(Path(json_path), figures)
+        print(f"wrote {json_path}")
+
+
 def timed(fn) -> float:
     """Wall seconds of one call of `fn()`."""
     t0 = time.perf_counter()

@@ -33,11 +33,11 @@ from hevems_cli.bench.harness import (
     cpu_name,
     machine,
     python,
+    save_figures,
     short_cycle_csv,
     spread,
     spread_cell,
 )
-from hevems_cli.io import write_json_atomic
 from hevems_cli.tracking import StageRun, client, running_runs
 
 JOBS = 16
@@ -158,9 +158,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
     figures = {"machine": cpu_name(), "command": command, "quick": quick, "repeats": repeats,
                "load_average_before": load0, "load_average_after": load1, "sweeps": sweeps,
                "tracking_overhead": overhead, "summary": {"sweeps": rows, "tracking_overhead": over}}
-    if json_path:
-        write_json_atomic(Path(json_path), figures)
-        print(f"wrote {json_path}")
+    save_figures(json_path, figures)
     return figures
 
 

@@ -36,8 +36,16 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from hevems_cli.bench.harness import DEFAULT_REPEATS, cell, machine, python, spread, spread_cell, version
-from hevems_cli.io import write_json_atomic
+from hevems_cli.bench.harness import (
+    DEFAULT_REPEATS,
+    cell,
+    machine,
+    python,
+    save_figures,
+    spread,
+    spread_cell,
+    version,
+)
 
 TARGET_S = 60.0  # issue 26: `hev sdp` on the training split within 60 s on 2 cores
 WARM_SWEEPS = 20  # sweeps from the key-off cost to the J the sweeps are timed on
@@ -258,9 +266,7 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
     figures = {"machine": _machine(), "command": command, "quick": quick, "load_average_before": load0,
                "load_average_after": load1, **size, "sweep": fig, "same": same, "end_to_end": runs,
                "target_s": target}
-    if json_path:
-        write_json_atomic(Path(json_path), figures)
-        print(f"wrote {json_path}")
+    save_figures(json_path, figures)
     return figures
 
 
