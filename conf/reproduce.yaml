@@ -62,6 +62,14 @@ multi_trip:
   overrides: []
   max_heldout: 0  # evaluate at most this many held-out trips (0: all)
   max_train_trips: 0  # train on the first N training trips only (0: all)
+# issue 26 item 4 (docs/sdp.md, "Human-like"): `hev experiment humanlike`, the SDP (and `agent`, when
+# set) from each held-out household's own earlier trips against the same from other households' trips,
+# judged on its later trips. Runs after multi_trip, whose 28 training trips' DP experts it reuses (cache)
+humanlike:
+  enabled: true
+  agent: ddpg_expert  # "": the SDP half only
+  agent_episodes: 16
+  overrides: []  # HumanlikeConfig keys, e.g. [others=train]
 peers:
   enabled: true
   quick: false
@@ -88,5 +96,7 @@ cost:
   dp_s: 40  # one cycle's DP at the stage's grid
   eval_cycle_s: 60  # one eval job: DP, its fuel-final-SoC curve, the baselines
   eval_policy_s: 3  # one policy driven over one cycle
+  humanlike_sdp_s: 360  # the SDP half: 10 driver models and solves, 19 trips judged (cold caches)
+  humanlike_agent_s: 900  # the agent half: 6 `hev train` runs (DP experts of 17 own trips), 19 trips
   peers_s: 2400  # the 11 runs of 30 episodes, one at a time
   peers_quick_s: 300

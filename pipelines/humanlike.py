@@ -4,7 +4,9 @@ every other household's trips, both run causally on its later trips and judged a
 (docs/sdp.md, "Human-like"; the choices: `hevems_cli.evaluation.households`).
 
 Writes OUT/humanlike.json (config, splits, per-trip rows, household table, overall), OUT/humanlike.md
-(the tables) and OUT/humanlike.png (own minus others per household, trips as points). One progress
+(the tables) and OUT/humanlike.png (own minus others per household, trips as points); last, when
+every half asked for has run, OUT/summary.json (the tables without the per-trip rows: what
+`hev experiment reproduce` reads, and its sign that the step finished). One progress
 line per unit (a driver model + SDP solve, or a judged trip) with the elapsed time and an ETA from
 the units done so far; also in OUT/humanlike.log.
 """
@@ -12,6 +14,7 @@ the units done so far; also in OUT/humanlike.log.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -223,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         for p in write_outputs(cfg, out, splits, skipped, rows, command, time.perf_counter() - t0, agent_rows):
             log(f"wrote {p}")
         log(Path(out / "humanlike.md").read_text().split("\n## Agent")[1].split("\n| household | later")[0])
+    log(f"wrote {write_json_atomic(out / 'summary.json', hl.summary_doc(json.loads((out / 'humanlike.json').read_text())))}")
     return 0
 
 

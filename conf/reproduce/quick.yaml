@@ -30,6 +30,8 @@ multi_trip:
   overrides: [train.episodes=4]
   max_heldout: 2
   max_train_trips: 4
+humanlike:
+  enabled: false  # 10 SDP solves and 6 trainings: `make reproduce` only (CI's budget)
 peers:
   quick: true
   episodes: 0  # --quick's own (3)

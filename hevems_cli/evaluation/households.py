@@ -219,3 +219,40 @@ def markdown_report(table: list[dict], trip_rows: list[dict], splits: list[House
     out += [f"- {sp.household}: earlier {', '.join(sp.earlier)}; later {', '.join(sp.later)}; others: "
             f"{len(sp.others)} trips" for sp in splits]
     return "\n".join(out)
+
+
+def summary_doc(doc: dict) -> dict:
+    """The stage's summary.json from its humanlike.json: the overall figures and household tables of
+    both halves, each split's trip counts; the per-trip rows and the config stay in humanlike.json."""
+    agent = doc.get("agent") or {}
+    return {"stage": "humanlike", "command": doc["command"], "wall_s": doc["wall_s"], "overall": doc["overall"],
+            "households": doc["households"], "skipped": doc.get("skipped") or {},
+            "agent": ({"name": doc["config"].get("agent"), "episodes": doc["config"].get("agent_episodes"),
+                       "seed": doc["config"].get("agent_seed"), "overall": agent["overall"],
+                       "households": agent["households"]} if agent else {}),
+            "splits": [{"household": s["household"], "earlier": len(s["earlier"]), "later": len(s["later"]),
+                        "others": len(s["others"])} for s in doc["splits"]]}
+
+
+def markdown_summary(summary: dict) -> list[str]:
+    """The results page's lines for a summary_doc: the verdict line and household table of each half."""
+    splits = {s["household"]: HouseholdSplit(s["household"], ("",) * s["earlier"], ("",) * s["later"], ())
+              for s in summary["splits"]}
+
+    def half(title: str, ov: dict, table: list[dict]) -> list[str]:
+        return [title, "", f"Own minus others, % of DP: mean over households {ov['diff_pct_of_dp_mean']:+.2f} points "
+                f"({ov['diff_pct_of_dp_min']:+.2f} to {ov['diff_pct_of_dp_max']:+.2f}); own better in "
+                f"{ov['households_own_better']} of {ov['households']} households and {ov['trips_own_better']} of "
+                f"{ov['trips']} trips; cost ratio own minus others {ov['diff_cost_ratio_mean']:+.4f}.", "",
+                markdown_table(table, splits)]
+
+    lines = half("SDP (`sdp.policy=reminimise`) from the household's own earlier trips vs from every other "
+                 "household's:", summary["overall"], summary["households"])
+    a = summary.get("agent") or {}
+    if a:
+        lines += half(f"Agent `{a['name']}` ({a['episodes']} episodes, seed {a['seed']}) trained on the household's "
+                      "own earlier trips vs on the split's training trips:",
+                      a["overall"], a["households"])
+    if summary.get("skipped"):
+        lines += ["Skipped: " + "; ".join(f"{h} ({why})" for h, why in summary["skipped"].items())]
+    return lines

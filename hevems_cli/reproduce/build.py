@@ -204,6 +204,24 @@ def _peers_step(cfg, out: Path, notes: list[str]) -> Step | None:
     return s
 
 
+def _humanlike_step(cfg, out: Path, notes: list[str]) -> Step | None:
+    """`hev experiment humanlike` (issue 26 item 4), one job: the SDP half, and the agent half when
+    `humanlike.agent` names one."""
+    h = cfg.humanlike
+    if not h.enabled:
+        notes.append("human-like (own history vs others'): skipped (humanlike.enabled=false; "
+                     "`hev experiment humanlike` runs it alone, docs/sdp.md)")
+        return None
+    d = out / "humanlike"
+    agent = [f"agent={h.agent}", f"agent_episodes={int(h.agent_episodes)}"] if h.agent else []
+    cmd = ["experiment", "humanlike", "--out", str(d), *agent, *[str(o) for o in h.overrides]]
+    est_s = cfg.cost.humanlike_sdp_s + (cfg.cost.humanlike_agent_s if h.agent else 0.0)
+    s = Step("humanlike", "experiment humanlike", [], [], d, "humanlike", command=cmd, est_default_s=est_s)
+    s.build_jobs()
+    s.jobs[0].dir = d  # one job: the step's own folder
+    return s
+
+
 def build_plan(cfg: DictConfig, out: Path) -> tuple[list[Step], list[str]]:
     """The steps of profile `cfg` writing under `out`, and notes on what it leaves out."""
     notes: list[str] = [str(b.cut) for b in cfg.budgets.values() if b.get("cut")]
@@ -228,8 +246,6 @@ def build_plan(cfg: DictConfig, out: Path) -> tuple[list[Step], list[str]]:
         steps += [sens, ev]
     cycle1 = [s for s in main_trains if s.name in ("train_demo", "train_experts")]
     steps += _multi_trip_steps(cfg, out, notes, cycle1)
-    peers = _peers_step(cfg, out, notes)
-    if peers is not None:
-        steps.append(peers)
+    steps += [s for s in (_humanlike_step(cfg, out, notes), _peers_step(cfg, out, notes)) if s is not None]
     assign_hashes(steps)
     return steps, notes

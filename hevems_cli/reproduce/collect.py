@@ -261,6 +261,8 @@ def collect(steps: list[Step], out: Path, peers_note: str | None = None) -> tupl
     peers = read_json(peers_step.dir / "summary.json") if peers_step else {}
     if not peers:
         peers = {"skipped": 'pip install -e ".[peers]"' if peers_note else "peers.enabled=false"}
+    hl_step = _step(steps, "humanlike")
+    humanlike = (read_json(hl_step.dir / "summary.json") if hl_step else {}) or {"skipped": "humanlike.enabled=false"}
     walls = {}
     for s in steps:
         recs = [read_json(j.dir / STEP_FILE) for j in s.jobs]
@@ -271,6 +273,7 @@ def collect(steps: list[Step], out: Path, peers_note: str | None = None) -> tupl
         "methods": table(main),
         "cycles": cycles,
         "peers": peers,
+        "humanlike": humanlike,
         "multi_trip": _multi_trip(steps, trains),
         "over_trips": over_trips(steps, trains),
         "ablations": _ablations(table3_rows),

@@ -125,11 +125,16 @@ def head_commit() -> str:
 
 
 def conf_digest(root: Path | None = None) -> str:
-    """A digest of every YAML file under `root` (default conf/): names and contents."""
+    """A digest of every YAML file under `root` (default conf/): names and contents. Not the reproduce
+    profiles (reproduce.yaml, reproduce/): what they decide reaches a job only through its arguments,
+    which its hash already covers."""
     if root is None:
         from hevems_cli.paths import CONF_DIR as root
     h = hashlib.sha256()
     for f in sorted(Path(root).rglob("*.yaml")):
+        rel = f.relative_to(root).parts
+        if rel[0] in ("reproduce.yaml", "reproduce"):
+            continue
         h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()[:16]
 

@@ -164,6 +164,19 @@ def sensitivity_md(sens: dict, nominal: dict | None = None) -> list[str]:
     return lines
 
 
+def humanlike_md(h: dict) -> list[str]:
+    """`hev experiment humanlike`'s tables (docs/sdp.md, "Human-like"; per trip: OUT/humanlike/humanlike.md)."""
+    if not h or "skipped" in h and "overall" not in h:
+        return [f"Skipped ({h.get('skipped', 'not run')}); `hev experiment humanlike` runs it alone (docs/sdp.md)."]
+    from hevems_cli.evaluation.households import markdown_summary  # the stage's own tables
+
+    return [f"`{h['command']}` (issue 26 item 4; choices and method: docs/sdp.md, \"Human-like\"). Each held-out "
+            "household's trips sorted by start time: the earlier half builds the \"own\" side, the later half is "
+            "judged, both sides closed loop from SoC_0 = 0.6 against DP on the same trip; own - others > 0: the "
+            "household's own history helps. Per trip: `humanlike/humanlike.md` in the output folder.", "",
+            *markdown_summary(h)]
+
+
 def peers_md(peers: dict) -> list[str]:
     if "skipped" in peers:
         if "pip install" in peers["skipped"]:
@@ -258,6 +271,8 @@ def markdown(res: dict, figs: list[str], out: Path) -> str:
               "## Multi-trip (\"human-like\") training, held-out vehicles", "", *multi_trip_md(res["multi_trip"]), "",
               "## Causal controllers judged over trips (held-out vehicles)", "",
               *over_trips_md(res.get("over_trips") or {}), "",
+              "## Human-like: does a driver's own history help? (held-out households)", "",
+              *humanlike_md(res.get("humanlike") or {}), "",
               "## Ablations (ddpg_expert, one guidance piece off)", "", *ablations_md(res["ablations"]), "",
               "## Sensitivity (the seed's inconsistent parameters, mass +/-10 %)", "", *sensitivity_md(res["sensitivity"], res["cycles"].get(res.get("sensitivity_cycle") or "")), "",
               "## Stable-Baselines3 side by side", "", *peers_md(res["peers"]), "",
@@ -298,6 +313,8 @@ def write_figures(res: dict, rows_by_cycle: dict, out: Path) -> list[Path]:
     mt = reproduce_figures.multi_trip_figure(res["multi_trip"], fig_dir / "multi_trip_pct_of_dp.png")
     if mt is not None:
         figs.append(mt)
+    if "overall" in (res.get("humanlike") or {}):  # the stage's own figures (own minus others per household)
+        figs += [f for f in (out / "humanlike" / n for n in ("humanlike.png", "humanlike_agent.png")) if f.exists()]
     return figs
 
 

@@ -5,7 +5,7 @@
     python -m hevems_dev.probes.learned_frontier score OUT [OUT ...]        # the frontier table
 
 `run`: `hev eval` (tracking off, no figures) on each held-out trip of conf/split/leave_vehicles_out.yaml
-with `sdp` (and each variant of SDP_VARIANTS, e.g. 'keyoff_weight_g=1e5;keyoff_weight_g=3e4')
+with its own `sdp` method (and each variant of SDP_VARIANTS, e.g. 'keyoff_weight_g=1e5;keyoff_weight_g=3e4')
 and each SDP_PRICE variant 'K_P,OFFSET[,KEYOFF_WEIGHT_G];...' (ECMS at the SDP's price, `sdp_price_factory`)
 registered as extra methods in this process (`hevems_cli.sdp.controller.configured_policy`,
 the default driver model and SDP: the chain of the split's `train` trips) and the given policy folders
@@ -72,8 +72,8 @@ def sdp_price_factory(k_p: float = 0.0, offset: float = 0.0, **sdp_keys):
 
 
 def register_sdp(variants: str) -> None:
-    """`sdp` (the defaults) and each variant of SDP_VARIANTS, 'KEY=VALUE[,KEY=VALUE];...' (sdp.* keys)."""
-    register("sdp", sdp_factory(), "tab:olive")
+    """Each variant of SDP_VARIANTS, 'KEY=VALUE[,KEY=VALUE];...' (sdp.* keys), and of SDP_PRICE; `sdp`
+    itself (the defaults) is already a method of every `hev eval` (hevems_cli.evaluation.baselines)."""
     for v in filter(None, variants.split(";")):
         keys = {k: float(x) for k, x in (kv.split("=") for kv in v.split(","))}
         register("sdp_" + "_".join(f"{k}{x:g}" for k, x in keys.items()), sdp_factory(**keys), "tab:olive")

@@ -338,3 +338,54 @@ def test_causal_controllers_judged_over_trips_by_hand(tmp_path):
     assert a["soc_share"] == pytest.approx(5 / 6) and not a["meets_targets"]
     md = "\n".join(over_trips_md(res["over_trips"]))
     assert "| sdp | 3 | 3 | 2/3 (67 %) | 2/3 (67 %) | 1/3 (33 %) | no | 98.00 | 97.00 | 1.050 | 1.075 |" in md
+
+
+def test_humanlike_is_a_step_of_the_full_profile_and_its_tables_reach_the_page(tmp_path):
+    """The full profile runs `hev experiment humanlike` with its agent after the multi-trip steps;
+    its summary.json (the stage's summary_doc) becomes the page's section with each household's
+    own - others as the stage computed it; quick leaves it out and says so."""
+    from hevems_cli.evaluation import households as hl
+    from hevems_cli.reproduce.report import humanlike_md
+
+    steps, _ = build_plan(load_profile("full", ["peers.enabled=false"]), tmp_path / "full")
+    names = [s.name for s in steps]
+    hl_step = steps[names.index("humanlike")]
+    assert all(names.index(n) < names.index("humanlike") for n in names if n.startswith("train_multitrip"))
+    assert hl_step.command[:4] == ["experiment", "humanlike", "--out", str(tmp_path / "full" / "humanlike")]
+    assert "agent=ddpg_expert" in hl_step.command and hl_step.jobs[0].dir == hl_step.dir
+    quick_steps, notes = build_plan(load_profile("quick", SMALL), tmp_path / "quick")
+    assert "humanlike" not in {s.name for s in quick_steps} and any(n.startswith("human-like") for n in notes)
+    # a stage output by hand: household A +1.0 and -2.0 points (mean -0.5), B +0.5
+    rows = [{"household": h, "trip": t, "steps": 100, "own_pct_of_dp": o, "others_pct_of_dp": x,
+             "own_cost_ratio": 1.02, "others_cost_ratio": 1.03, "own_soc_final": 0.6, "others_soc_final": 0.61}
+            for h, t, o, x in (("A", "a3", 98.0, 97.0), ("A", "a4", 96.0, 98.0), ("B", "b3", 99.0, 98.5))]
+    table = hl.household_table(rows)
+    doc = {"command": "hev experiment humanlike", "wall_s": 1.0, "overall": hl.overall(table, rows),
+           "households": table, "trips": rows, "config": {"agent": ""}, "agent": {},
+           "splits": [{"household": "A", "earlier": ["a1", "a2"], "later": ["a3", "a4"], "others": ["b1"]},
+                      {"household": "B", "earlier": ["b1", "b2"], "later": ["b3"], "others": ["a1"]}]}
+    hl_step.dir.mkdir(parents=True)
+    (hl_step.dir / "summary.json").write_text(json.dumps(hl.summary_doc(doc)))
+    res, _ = collect(steps, tmp_path / "full")
+    md = "\n".join(humanlike_md(res["humanlike"]))
+    assert "| A | 2 / 2 | 97.00 | 97.50 | -0.50 [-2.00, +1.00] |" in md
+    assert "| B | 2 / 1 | 99.00 | 98.50 | +0.50 [+0.50, +0.50] |" in md
+    assert "mean over households +0.00 points (-0.50 to +0.50); own better in 1 of 2 households and 2 of 3 trips" in md
+    assert "Agent" not in md
+    res_quick, _ = collect(quick_steps, tmp_path / "quick")
+    assert humanlike_md(res_quick["humanlike"])[0].startswith("Skipped (humanlike.enabled=false)")
+
+
+def test_conf_digest_covers_the_stage_configs_not_the_reproduce_profiles(tmp_path):
+    """A profile's values reach a job only through its (hashed) arguments; a stage YAML does not."""
+    (tmp_path / "reproduce").mkdir()
+    (tmp_path / "agent").mkdir()
+    (tmp_path / "reproduce.yaml").write_text("seeds: [0]\n")
+    (tmp_path / "reproduce" / "quick.yaml").write_text("seeds: [0]\n")
+    (tmp_path / "agent" / "ddpg.yaml").write_text("lr: 1e-3\n")
+    d0 = reproduce_plan.conf_digest(tmp_path)
+    (tmp_path / "reproduce.yaml").write_text("seeds: [0, 1]\n")
+    (tmp_path / "reproduce" / "quick.yaml").write_text("seeds: [1]\n")
+    assert reproduce_plan.conf_digest(tmp_path) == d0
+    (tmp_path / "agent" / "ddpg.yaml").write_text("lr: 1e-4\n")
+    assert reproduce_plan.conf_digest(tmp_path) != d0
