@@ -3,8 +3,8 @@ and SDP estimated from its own earlier trips, judged on its later trips, against
 from every other household's trips (docs/sdp.md, "Human-like").
 
 This module holds the experiment's choices and its bookkeeping: which trips each side gets, and the
-table built from the per-trip figures (`hevems_cli.evaluation.household_judge` computes those; the stage
-`hevems_pipelines.humanlike` runs it).
+table built from the per-trip figures (`hevems_cli.evaluation.household_judge` computes those;
+`hevems_cli.evaluation.household_run` runs it for the stage `hevems_pipelines.humanlike`).
 
 - Household: the CMAP vehicle id is HOUSEHOLD_N (conf/split/leave_vehicles_out.yaml), so the
   household is the id's part before the first '_'; both cars of a household are one household.
