@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from hevems_cli.configs.common import TrackingConfig
 from hevems_cli.configs.ingest import IngestConfig, IngestOptions, Reader, SourceConfig
-from hevems_cli.errors import InputError
+from hevems_cli.errors import InputError, OutputWriteError
 from hevems_cli.ingest.files import config_sha256, list_files
 from hevems_cli.ingest.problems import BadFile
 from hevems_cli.ingest.process import process_file
@@ -136,7 +136,9 @@ def _ingest_file(res: IngestResult, src: SourceConfig, path: Path, key: str, sha
                            opts.csv_chunk_rows)
     except BadFile as exc:
         return _reject(res, entry, exc, opts.strict)
-    except OSError as exc:  # process_file only reads: this is the input file's
+    except OutputWriteError:  # its spill could not be written (a full temporary disk): the run stops
+        raise
+    except OSError as exc:  # else process_file only reads: this is the input file's
         return _reject(res, entry, unreadable(path, exc), opts.strict)
     trips = store.unique_ids(key, out.trips)
     written = sum(store.write_trip(tr) for tr in trips)

@@ -19,7 +19,7 @@ import pandas as pd
 from hevems_cli.catalog import trip_relpath
 from hevems_cli.configs.ingest import Reader, SourceConfig, VehicleIdFrom
 from hevems_cli.ingest import resample
-from hevems_cli.ingest.readers import CSV_CHUNK_ROWS, read_log
+from hevems_cli.ingest.readers import CSV_CHUNK_ROWS, RawLog, read_log
 from hevems_cli.ingest.segment import Piece, keep, segment
 from hevems_cli.ingest.units import CHECK_ONLY
 from hevems_cli.ingest.validate import CleanLog, consistency, validate
@@ -114,8 +114,8 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
     logged: dict[str, np.ndarray] = {}
     channel_gaps = []
     channel_repairs = 0
-    for key in sorted(clean.channels):
-        y = clean.channels[key][lo:hi]
+    for key in sorted(clean.channels.keys()):
+        y = clean.channels.slice(key, lo, hi)
         vals, gaps, rep = resample.resample_channel(t_rows, y, g, dt, clean.period_s, seg.repair_max_s)
         if key in CHECK_ONLY:
             logged[key] = vals
@@ -142,7 +142,7 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
         "repairs": n_rep, "repaired_s": round(rep_s, 1), "max_gap_s": round(max_gap, 1),
         "channel_repairs": channel_repairs, "channel_gaps_s": round(sum(c["length_s"] for c in channel_gaps), 1),
         "start_reason": p.start_reason, "end_reason": p.end_reason, "channels": ",".join(channels),
-        "rows_in": int(np.count_nonzero((clean.time_s >= t_a) & (clean.time_s <= t_b))),
+        "rows_in": hi - lo,  # the samples in [t_a, t_b] (time strictly increasing)
         "source_file": ctx["file"], "source_sha256": ctx["sha256"], "config_sha256": ctx["config_sha256"],
         "content_sha256": content_sha256(df), "file": trip_relpath(trip_id),
     }
@@ -153,12 +153,22 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
 
 
 def process_file(path: Path, src: SourceConfig, reader: Reader, ctx: dict,
-                 csv_chunk_rows: int = CSV_CHUNK_ROWS) -> FileResult:
-    """All trips of one file, or `BadFile` (nothing of the file is kept)."""
-    raw = read_log(path, src, reader, csv_chunk_rows)
+                 csv_chunk_rows: int = CSV_CHUNK_ROWS, work_dir: Path | None = None) -> FileResult:
+    """All trips of one file, or `BadFile` (nothing of the file is kept). A CSV's channels are
+    spilled to a temporary folder (in `work_dir`, else the system's) for the time of the call."""
+    raw = read_log(path, src, reader, csv_chunk_rows, work_dir)
+    try:
+        return _process(path, raw, src, ctx)
+    finally:
+        raw.channels.close()
+
+
+def _process(path: Path, raw: RawLog, src: SourceConfig, ctx: dict) -> FileResult:
     clean = validate(raw, src)
     ok = np.isfinite(clean.speed_mps)
-    tv, vv = clean.time_s[ok], clean.speed_mps[ok]
+    every = bool(ok.all())  # the usual case: no copy of the whole time and speed arrays
+    tv, vv = (clean.time_s, clean.speed_mps) if every else (clean.time_s[ok], clean.speed_mps[ok])
+    del ok
     full_vid = vehicle_id(path, src, VEHICLE_ID_MAX * 100)
     ctx = {**ctx, "vehicle": vehicle_id(path, src), "is_datetime": raw.start_is_datetime}
     pieces = segment(tv, vv, src.segment)

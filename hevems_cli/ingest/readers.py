@@ -30,7 +30,8 @@ from hevems_cli.configs.ingest import (
     TimeUnit,
     VehicleIdFrom,
 )
-from hevems_cli.errors import InputError
+from hevems_cli.errors import InputError, OutputWriteError
+from hevems_cli.ingest.columns import Columns
 from hevems_cli.ingest.problems import BadFile
 from hevems_cli.ingest.units import factor
 
@@ -44,21 +45,26 @@ _DECIMAL_POINT = re.compile(r"[-+]?\d*\.\d+([eE][-+]?\d+)?")
 
 @dataclass
 class RawLog:
-    """A file's samples in file order: time in s (epoch seconds for datetimes), channels in SI."""
+    """A file's samples in file order: time in s (epoch seconds for datetimes), channels in SI
+    (the speed among them; in memory for a workbook, spilled to disk for a CSV)."""
 
     path: Path
     time_s: np.ndarray
-    channels: dict[str, np.ndarray]
-    row: np.ndarray  # the file's row number of each sample (header = row 1), for messages
-    sheet: np.ndarray  # index into `sheets`
+    channels: Columns
+    row: np.ndarray | None  # the file's row number of each sample (header = row 1); None: i + 2
+    sheet: np.ndarray | None  # index into `sheets`; None: all in sheets[0]
     sheets: list[str]
     columns_in_file: int  # every column of the file, mapped or not (cells = rows x this)
     start_is_datetime: bool
     notes: list[str] = field(default_factory=list)
 
+    def row_at(self, i: int) -> int:
+        """The file's row number of sample `i`, for messages."""
+        return int(self.row[i]) if self.row is not None else int(i) + 2
+
     def where(self, i: int) -> str:
-        name = self.sheets[int(self.sheet[i])]
-        return f"{f'sheet {name!r} ' if name else ''}row {int(self.row[i])}"
+        name = self.sheets[int(self.sheet[i]) if self.sheet is not None else 0]
+        return f"{f'sheet {name!r} ' if name else ''}row {self.row_at(i)}"
 
 
 def _wanted(src: SourceConfig) -> dict[str, str]:
@@ -207,7 +213,7 @@ def _assemble(path: Path, src: SourceConfig, parts: list[tuple[str, dict, int]],
     time = _joined([p[1].pop("__time__") for p in parts])
     rows = np.concatenate([np.arange(2, p[2] + 2, dtype=np.int64) for p in parts])
     sheet = np.concatenate([np.full(p[2], i, dtype=np.int16) for i, p in enumerate(parts)])
-    return RawLog(path, time, chans, rows, sheet, [p[0] for p in parts], columns_in_file,
+    return RawLog(path, time, Columns.in_memory(chans), rows, sheet, [p[0] for p in parts], columns_in_file,
                   src.time.kind == TimeKind.datetime, notes)
 
 
@@ -366,21 +372,21 @@ def _csv_error(path: Path, exc: Exception) -> BadFile:
 
 @dataclass
 class _CsvColumn:
-    """One mapped CSV column read chunk by chunk: its float parts and its first problem."""
+    """One mapped CSV column read chunk by chunk into the spill (in SI), and its first problem."""
 
     col: str
     key: str
-    parts: list[np.ndarray] = field(default_factory=list)
+    factor: float = 1.0
     error: BadFile | None = None
     first_text: tuple[int, str] | None = None  # (file row, cell) of the first text cell
     text_count: int = 0
 
-    def take(self, path: Path, src: SourceConfig, values: pd.Series, first_row: int) -> None:
+    def take(self, path: Path, src: SourceConfig, values: pd.Series, first_row: int, out: Columns) -> None:
         if self.error is not None:
             return
         if self.key == "__time__":
             try:
-                self.parts.append(_times(path, "", values, src, first_row))
+                out.append(self.key, _times(path, "", values, src, first_row))
             except BadFile as exc:
                 self.error = exc
             return
@@ -390,7 +396,9 @@ class _CsvColumn:
             i = int(np.flatnonzero(text)[0])
             self.first_text = self.first_text or (first_row + i, str(raw.iloc[i]))
             self.text_count += int(text.sum())
-        self.parts.append(arr)
+        if self.factor != 1.0:
+            arr = arr * self.factor  # the same values as the whole column x factor
+        out.append(self.key, arr)
 
     def problem(self, path: Path) -> BadFile | None:
         if self.first_text is not None:
@@ -407,9 +415,11 @@ def _csv_chunks(path: Path, use: list[str], opts: dict, chunk_rows: int):
         yield from chunks
 
 
-def _read_csv(path: Path, src: SourceConfig, chunk_rows: int = 0) -> RawLog:
+def _read_csv(path: Path, src: SourceConfig, chunk_rows: int = 0, work_dir: Path | None = None) -> RawLog:
     """A CSV in chunks of `chunk_rows` rows (0: at once): the parser's memory (text cells, Python
-    strings of the time column) is then bounded by the chunk, not the file; the result is the same."""
+    strings of the time column) is then bounded by the chunk, not the file; the result is the same.
+    Each chunk's channels go to the spill (Columns.spilled, in `work_dir` or the system's temporary
+    folder), so only the time array is held whole."""
     wanted = _wanted(src)
     sep, dec = csv_format(path, src)
     opts = {"sep": sep, "decimal": dec, "encoding": "utf-8-sig"}
@@ -422,32 +432,45 @@ def _read_csv(path: Path, src: SourceConfig, chunk_rows: int = 0) -> RawLog:
     notes: list[str] = []
     _missing(path, src, set(present), "", notes)
     use = [c for c in present if c in wanted]
-    cols = [_CsvColumn(c, wanted[c]) for c in use]
+    cols = [_CsvColumn(c, wanted[c], 1.0 if wanted[c] == "__time__" else factor(wanted[c], src.columns[wanted[c]].unit, src.name))
+            for c in use]
+    spill = Columns.spilled(work_dir)
+    try:
+        _spill_csv(path, src, use, opts, chunk_rows, cols, spill)
+        for c in cols:  # the first column with a problem, in the file's order (as a whole read finds it)
+            if (bad := c.problem(path)) is not None:
+                raise bad
+        spill.seal()
+        time = spill.pop("__time__")
+    except BaseException:
+        spill.close()
+        raise
+    return RawLog(path, time, spill, None, None, [""], len(present), src.time.kind == TimeKind.datetime, notes)
+
+
+def _spill_csv(path: Path, src: SourceConfig, use: list[str], opts: dict, chunk_rows: int,
+               cols: list[_CsvColumn], spill: Columns) -> int:
+    """Parse the CSV chunk by chunk into `spill`; the number of data rows."""
     n = 0
     try:
         for chunk in _csv_chunks(path, use, opts, chunk_rows):
             for c in cols:
-                c.take(path, src, chunk[c.col], n + 2)
+                c.take(path, src, chunk[c.col], n + 2, spill)
             n += len(chunk)
-    except BadFile:
+    except (BadFile, OutputWriteError):
         raise
     except Exception as exc:
         raise _csv_error(path, exc) from exc
     if n == 0:
         raise BadFile(f"{path}: no data rows (header only)")
-    data = {}
-    for c in cols:  # the first column with a problem, in the file's order (as a whole read finds it)
-        if (bad := c.problem(path)) is not None:
-            raise bad
-        data[c.key] = np.concatenate(c.parts) if len(c.parts) > 1 else c.parts[0]
-        c.parts.clear()
-    return _assemble(path, src, [("", data, n)], len(present), notes)
+    return n
 
 
 def read_log(path: Path, src: SourceConfig, reader: Reader = Reader.fastexcel,
-             csv_chunk_rows: int = CSV_CHUNK_ROWS) -> RawLog:
+             csv_chunk_rows: int = CSV_CHUNK_ROWS, work_dir: Path | None = None) -> RawLog:
     """The file's mapped channels in SI, with the row of each sample for messages (a CSV read
-    `csv_chunk_rows` rows at a time, 0: at once; an Excel workbook one sheet at a time)."""
+    `csv_chunk_rows` rows at a time, 0: at once, its channels spilled under `work_dir`; an Excel
+    workbook one sheet at a time, held in memory). The caller closes `raw.channels`."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in EXCEL_SUFFIXES:
@@ -455,5 +478,5 @@ def read_log(path: Path, src: SourceConfig, reader: Reader = Reader.fastexcel,
             return _read_xlsx_openpyxl(path, src)
         return _read_xlsx_fastexcel(path, src)
     if suffix == ".csv":
-        return _read_csv(path, src, csv_chunk_rows)
+        return _read_csv(path, src, csv_chunk_rows, work_dir)
     raise BadFile(f"{path}: not a .xlsx or .csv file")

@@ -14,22 +14,24 @@ from datetime import UTC, datetime
 import numpy as np
 
 from hevems_cli.configs.ingest import SourceConfig
+from hevems_cli.ingest.columns import Columns
+from hevems_cli.ingest.gps import EARTH_RADIUS_M, gps_jumps
 from hevems_cli.ingest.problems import BadFile
 from hevems_cli.ingest.readers import RawLog
 from hevems_cli.ingest.units import ratio_hint
 
-EARTH_RADIUS_M = 6371008.8
 SUSTAINED_WINDOW_S = 1.0  # the time-scale check looks at speed changes over 1 s as stamped
 SUSTAINED_MIN_WINDOWS = 10  # fewer offending windows than this never reject a file (one hard stop)
 
 
 @dataclass
 class CleanLog:
-    """Samples in strictly increasing time; flagged values are NaN."""
+    """Samples in strictly increasing time; flagged values are NaN. The speed is held whole, the
+    other channels in `channels` (in memory, or spilled to disk for a CSV: read them by slice)."""
 
     time_s: np.ndarray
     speed_mps: np.ndarray
-    channels: dict[str, np.ndarray]
+    channels: Columns
     period_s: float  # nominal sample period (median step)
     counts: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
@@ -51,8 +53,8 @@ def _drop_duplicates(raw: RawLog, notes: list[str], counts: dict) -> np.ndarray:
     if len(same):
         # equal to the previous row in every mapped channel (NaN equal to NaN): a logger repeat
         eq = np.ones(len(same), dtype=bool)
-        for arr in raw.channels.values():
-            a, b = arr[same], arr[same - 1]
+        for key in raw.channels.keys():
+            a, b = raw.channels.take(key, same), raw.channels.take(key, same - 1)
             eq &= (a == b) | (np.isnan(a) & np.isnan(b))
         exact = int(eq.sum())
         clash = len(same) - exact
@@ -76,7 +78,7 @@ def _check_order(raw: RawLog, column: str) -> None:
         raise BadFile(
             f"{raw.path}: time goes backwards at {raw.where(i)}: {fmt_time(raw.time_s[i], raw.start_is_datetime)} "
             f"after {fmt_time(raw.time_s[i - 1], raw.start_is_datetime)} (by {dt:.3g} s; {len(back)} such step(s))",
-            row=int(raw.row[i]), column=column,
+            row=raw.row_at(i), column=column,
         )
 
 
@@ -90,35 +92,6 @@ def _spikes(t: np.ndarray, v: np.ndarray, limit: float) -> np.ndarray:
     a_in, a_out = a[:-1], a[1:]
     spike = (np.abs(a_in) > limit) & (np.abs(a_out) > limit) & (np.sign(a_in) != np.sign(a_out))
     flag[ok[1:-1][spike]] = True
-    return flag
-
-
-def _rolling_median(x: np.ndarray, half: int, block: int = 4096) -> np.ndarray:
-    """Median of the 2*half+1 samples around each (edges repeated), `block` outputs at a time: the
-    window copy np.median makes is then block x window, not file x window (51 x the file at 10 Hz)."""
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    pad = np.pad(x, half, mode="edge")
-    view = sliding_window_view(pad, 2 * half + 1)
-    out = np.empty(len(x))
-    for lo in range(0, len(x), block):
-        out[lo:lo + block] = np.median(view[lo:lo + block], axis=1)
-    return out
-
-
-def _gps_jumps(raw: RawLog, t: np.ndarray, lat: np.ndarray, lon: np.ndarray, period: float,
-               jump_m: float) -> np.ndarray:
-    """Fixes farther than `jump_m` from the median of a 5 s window around them (or off the globe)."""
-    flag = (np.abs(lat) > 90) | (np.abs(lon) > 180) | ((lat == 0) & (lon == 0))
-    ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon) & ~flag)
-    if len(ok) < 5:
-        return flag
-    half = max(2, int(round(2.5 / max(period, 1e-3))))
-    mlat = _rolling_median(lat[ok], half)
-    mlon = _rolling_median(lon[ok], half)
-    dy = np.radians(lat[ok] - mlat) * EARTH_RADIUS_M
-    dx = np.radians(lon[ok] - mlon) * EARTH_RADIUS_M * np.cos(np.radians(mlat))
-    flag[ok[np.hypot(dx, dy) > jump_m]] = True
     return flag
 
 
@@ -158,7 +131,8 @@ def _check_time_scale(raw: RawLog, src: SourceConfig, t: np.ndarray, v: np.ndarr
 
 
 def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
-    """The clean log of `raw`, or BadFile. Takes over raw's channel arrays (raw.channels is emptied)."""
+    """The clean log of `raw`, or BadFile. Takes over raw's channels (changed in place: the caller
+    closes raw.channels, which is also the clean log's)."""
     notes = list(raw.notes)
     counts: dict[str, int] = {}
     _check_order(raw, src.time.column)
@@ -167,10 +141,9 @@ def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
     t = raw.time_s if every else raw.time_s[keep]
     if len(t) < 2:
         raise BadFile(f"{raw.path}: fewer than 2 samples after dropping duplicates")
-    # the channels are taken over, not copied (raw.channels is emptied): one copy of the file in memory
-    chans = {k: v if every else v[keep] for k, v in raw.channels.items()}
-    raw.channels = {}
-    rows = raw.row if every else raw.row[keep]
+    chans = raw.channels  # taken over, not copied: the file's samples are held once (or spilled)
+    if not every:
+        chans.compact(keep)
     v = chans.pop("speed_mps")
     if np.isfinite(v).sum() < 2:  # nothing to segment: a wrong column, not a file without trips
         col = src.columns["speed_mps"].column
@@ -188,13 +161,14 @@ def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
     n_valid = max(int(np.isfinite(v).sum()), 1)
     if flagged.sum() > vc.max_flagged_fraction * n_valid:
         i = int(np.flatnonzero(flagged)[0])
+        row = raw.row_at(i if every else int(np.flatnonzero(keep)[i]))
         col = src.columns["speed_mps"]
         worst = float(np.nanmax(np.abs(v)) * 3.6)
         raise BadFile(
             f"{raw.path}: column '{col.column}' (columns.speed_mps, declared {col.unit}): "
             f"{flagged.sum()} of {n_valid} samples are impossible (speed outside [0, {vc.speed_max_kmh:g}] km/h "
-            f"or |accel| > {vc.accel_max_mps2:g} m/s2; max {worst:.0f} km/h; first at row {int(rows[i])}): "
-            f"wrong unit or wrong column?", row=int(rows[i]), column=col.column,
+            f"or |accel| > {vc.accel_max_mps2:g} m/s2; max {worst:.0f} km/h; first at row {row}): "
+            f"wrong unit or wrong column?", row=row, column=col.column,
         )
     v[flagged] = np.nan
     _check_time_scale(raw, src, t, v, period)
@@ -212,18 +186,19 @@ def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
         if counts["accel_flags"]:
             notes.append(f"{counts['accel_flags']} step(s) with |accel| > {vc.accel_max_mps2:g} m/s2 kept")
     if "lat_deg" in chans and "lon_deg" in chans:
-        jumps = _gps_jumps(raw, t, chans["lat_deg"], chans["lon_deg"], period, vc.gps_jump_m)
-        counts["gps_jumps"] = int(jumps.sum())
-        if jumps.any():
-            chans["lat_deg"][jumps] = np.nan
-            chans["lon_deg"][jumps] = np.nan
-            notes.append(f"removed {int(jumps.sum())} GPS fix(es) more than {vc.gps_jump_m:g} m off the track")
+        jumps = gps_jumps(chans, period, vc.gps_jump_m)
+        counts["gps_jumps"] = len(jumps)
+        if len(jumps):
+            chans.set_nan("lat_deg", jumps)
+            chans.set_nan("lon_deg", jumps)
+            notes.append(f"removed {len(jumps)} GPS fix(es) more than {vc.gps_jump_m:g} m off the track")
     if "soc" in chans:
-        bad = np.isfinite(chans["soc"]) & ((chans["soc"] < 0) | (chans["soc"] > 1))
-        if bad.any():
-            chans["soc"][bad] = np.nan
-            counts["soc_out_of_range"] = int(bad.sum())
-            notes.append(f"removed {int(bad.sum())} SoC value(s) outside [0, 100] %")
+        bad = np.concatenate([np.flatnonzero(np.isfinite(s) & ((s < 0) | (s > 1))) + lo
+                              for lo, s in chans.blocks("soc")] or [np.zeros(0, dtype=np.int64)])
+        if len(bad):
+            chans.set_nan("soc", bad)
+            counts["soc_out_of_range"] = len(bad)
+            notes.append(f"removed {len(bad)} SoC value(s) outside [0, 100] %")
     return CleanLog(t, v, chans, period, counts, notes)
 
 
@@ -234,21 +209,40 @@ def haversine_m(lat1, lon1, lat2, lon2) -> np.ndarray:
     return 2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
 
 
+def _window_ends(clean: CleanLog, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(t, v, integrated logged acceleration) at every m-th sample where both speed and logged
+    acceleration are valid, and how many such samples; block by block over the channel, the
+    integral carried across blocks (the same sums, in the same order, as over the whole file)."""
+    ends: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    count, cum, last = 0, 0.0, None  # samples so far, integral at the last one, its (t, a)
+    for lo, a in clean.channels.blocks("accel_mps2"):
+        t, v = clean.time_s[lo:lo + len(a)], clean.speed_mps[lo:lo + len(a)]
+        ok = np.isfinite(v) & np.isfinite(a)
+        t, v, a = t[ok], v[ok], a[ok]
+        if not len(t):
+            continue
+        tt, aa = (t, a) if last is None else (np.concatenate([[last[0]], t]), np.concatenate([[last[1]], a]))
+        steps = 0.5 * (aa[1:] + aa[:-1]) * np.diff(tt)
+        pred = np.cumsum(np.concatenate([[cum], steps]))
+        pred = pred if last is None else pred[1:]
+        first = (-count) % m  # the block's first sample at a multiple of m
+        ends.append((t[first::m], v[first::m], pred[first::m]))
+        count, cum, last = count + len(t), float(pred[-1]), (t[-1], a[-1])
+    cat = [np.concatenate([e[k] for e in ends]) if ends else np.zeros(0) for k in range(3)]
+    return cat[0], cat[1], cat[2], count
+
+
 def accel_ratio(clean: CleanLog, window_s: float = 5.0) -> float | None:
     """Least-squares ratio of the logged acceleration, integrated over 5 s windows, to the speed
     change over the same windows (1 when both units are right). Integrating first keeps it true for
     fast manoeuvres and any sample rate, where comparing derivatives would not."""
-    t, v, a = clean.time_s, clean.speed_mps, clean.channels["accel_mps2"]
-    ok = np.isfinite(v) & np.isfinite(a)
-    if ok.sum() < 10:
-        return None
-    t, v, a = t[ok], v[ok], a[ok]
-    pred = np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * np.diff(t))])
     m = max(1, int(round(window_s / clean.period_s)))
-    i = np.arange(0, len(t) - m, m)
-    j = i + m
-    whole = (t[j] - t[i]) <= 1.5 * m * clean.period_s  # no drop-out inside the window
-    dv, dp = v[j][whole] - v[i][whole], pred[j][whole] - pred[i][whole]
+    t, v, pred, count = _window_ends(clean, m)
+    if count < 10:
+        return None
+    # consecutive window ends (the last window ends at or before the last sample)
+    whole = (t[1:] - t[:-1]) <= 1.5 * m * clean.period_s  # no drop-out inside the window
+    dv, dp = v[1:][whole] - v[:-1][whole], pred[1:][whole] - pred[:-1][whole]
     den = float(np.sum(dv * dv))
     if den <= 1e-6:
         return None
