@@ -19,7 +19,7 @@ import numpy as np
 
 from hevems_cli.io import write_failed
 
-BLOCK_ROWS = 1 << 18  # rows per block when a channel is walked through (2 MiB of float64)
+BLOCK_ROWS = 1 << 16  # rows per block when a channel is walked through (512 KiB of float64)
 _ITEM = np.dtype(np.float64).itemsize
 
 

@@ -18,6 +18,7 @@ from hevems_cli.ingest.columns import Columns
 from hevems_cli.ingest.gps import EARTH_RADIUS_M, gps_jumps
 from hevems_cli.ingest.problems import BadFile
 from hevems_cli.ingest.readers import RawLog
+from hevems_cli.ingest.steps import spikes, steps_over, sustained_blocks
 from hevems_cli.ingest.units import ratio_hint
 
 SUSTAINED_WINDOW_S = 1.0  # the time-scale check looks at speed changes over 1 s as stamped
@@ -82,44 +83,19 @@ def _check_order(raw: RawLog, column: str) -> None:
         )
 
 
-def _spikes(t: np.ndarray, v: np.ndarray, limit: float) -> np.ndarray:
-    """Samples whose acceleration into and out of them both exceed `limit` with opposite signs."""
-    ok = np.flatnonzero(np.isfinite(v))
-    flag = np.zeros(len(v), dtype=bool)
-    if len(ok) < 3:
-        return flag
-    a = np.diff(v[ok]) / np.diff(t[ok])
-    a_in, a_out = a[:-1], a[1:]
-    spike = (np.abs(a_in) > limit) & (np.abs(a_out) > limit) & (np.sign(a_in) != np.sign(a_out))
-    flag[ok[1:-1][spike]] = True
-    return flag
-
-
-def sustained_accel(t: np.ndarray, v: np.ndarray, period: float, standstill_mps: float,
-                    window_s: float = SUSTAINED_WINDOW_S) -> np.ndarray:
-    """|speed change| / time over windows of `window_s` (as stamped) that hold no drop-out and
-    where the vehicle moves at one end at least."""
-    ok = np.flatnonzero(np.isfinite(v))
-    if len(ok) < 2:
-        return np.zeros(0)
-    t, v = t[ok], v[ok]
-    m = max(1, int(round(window_s / period)))
-    if len(t) <= m:
-        return np.zeros(0)
-    dt = t[m:] - t[:-m]
-    use = (dt <= 1.5 * m * period) & (np.maximum(v[m:], v[:-m]) > standstill_mps)
-    return np.abs(v[m:] - v[:-m])[use] / dt[use]
-
-
 def _check_time_scale(raw: RawLog, src: SourceConfig, t: np.ndarray, v: np.ndarray, period: float) -> None:
     """Reject a file whose speed changes faster than a car can over most of its driving: the samples
     are further apart than their time stamps say (1 Hz logs stamped at 10 Hz would otherwise
     give trips ten times too short)."""
     vc = src.validate
-    a = sustained_accel(t, v, period, src.segment.standstill_speed_mps)
-    bad = int((a > vc.sustained_accel_mps2).sum())
-    if bad < SUSTAINED_MIN_WINDOWS or bad <= vc.sustained_max_fraction * len(a):
+    bad = windows = 0
+    for a in sustained_blocks(t, v, period, src.segment.standstill_speed_mps, SUSTAINED_WINDOW_S):
+        bad += int((a > vc.sustained_accel_mps2).sum())
+        windows += len(a)
+    if bad < SUSTAINED_MIN_WINDOWS or bad <= vc.sustained_max_fraction * windows:
         return
+    # rejected: the whole-file figures for the message (a second pass, holding every window's value)
+    a = np.concatenate(list(sustained_blocks(t, v, period, src.segment.standstill_speed_mps, SUSTAINED_WINDOW_S)))
     col, tcol = src.columns["speed_mps"], src.time.column
     p99 = float(np.percentile(a, 99))
     raise BadFile(
@@ -149,15 +125,15 @@ def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
         col = src.columns["speed_mps"].column
         raise BadFile(f"{raw.path}: column '{col}' (columns.speed_mps): no speed values "
                       f"({int(np.isfinite(v).sum())} of {len(v)} rows hold a number)", column=col)
-    steps = np.diff(t)
-    period = float(np.median(steps))
+    period = float(np.median(np.diff(t), overwrite_input=True))  # sorts its own temporary in place
     vc = src.validate
 
     missing = int(np.isnan(v).sum())
     vmax = vc.speed_max_kmh / 3.6
     out_of_range = np.isfinite(v) & ((v < 0) | (v > vmax))
-    spikes = _spikes(t, np.where(out_of_range, np.nan, v), vc.accel_max_mps2)
-    flagged = out_of_range | spikes
+    spike = np.zeros(len(v), dtype=bool)
+    spike[spikes(t, v, np.isfinite(v) & ~out_of_range, vc.accel_max_mps2)] = True
+    flagged = out_of_range | spike
     n_valid = max(int(np.isfinite(v).sum()), 1)
     if flagged.sum() > vc.max_flagged_fraction * n_valid:
         i = int(np.flatnonzero(flagged)[0])
@@ -174,15 +150,13 @@ def validate(raw: RawLog, src: SourceConfig) -> CleanLog:
     _check_time_scale(raw, src, t, v, period)
     counts["speed_missing"] = missing
     counts["speed_out_of_range"] = int(out_of_range.sum())
-    counts["accel_spikes"] = int(spikes.sum())
-    if out_of_range.any() or spikes.any():
-        notes.append(f"removed {int(out_of_range.sum())} out-of-range speed(s) and {int(spikes.sum())} "
+    counts["accel_spikes"] = int(spike.sum())
+    if out_of_range.any() or spike.any():
+        notes.append(f"removed {int(out_of_range.sum())} out-of-range speed(s) and {int(spike.sum())} "
                      f"acceleration spike(s) (|a| > {vc.accel_max_mps2:g} m/s2 in and out)")
     # a lone step beyond the limit (no return) cannot be attributed to one sample: reported only
-    ok = np.flatnonzero(np.isfinite(v))
-    if len(ok) > 1:
-        a = np.abs(np.diff(v[ok]) / np.diff(t[ok]))
-        counts["accel_flags"] = int((a > vc.accel_max_mps2).sum())
+    if int(np.isfinite(v).sum()) > 1:
+        counts["accel_flags"] = steps_over(t, v, vc.accel_max_mps2)
         if counts["accel_flags"]:
             notes.append(f"{counts['accel_flags']} step(s) with |accel| > {vc.accel_max_mps2:g} m/s2 kept")
     if "lat_deg" in chans and "lon_deg" in chans:
@@ -226,7 +200,7 @@ def _window_ends(clean: CleanLog, m: int) -> tuple[np.ndarray, np.ndarray, np.nd
         pred = np.cumsum(np.concatenate([[cum], steps]))
         pred = pred if last is None else pred[1:]
         first = (-count) % m  # the block's first sample at a multiple of m
-        ends.append((t[first::m], v[first::m], pred[first::m]))
+        ends.append((t[first::m].copy(), v[first::m].copy(), pred[first::m].copy()))  # not views of the block
         count, cum, last = count + len(t), float(pred[-1]), (t[-1], a[-1])
     cat = [np.concatenate([e[k] for e in ends]) if ends else np.zeros(0) for k in range(3)]
     return cat[0], cat[1], cat[2], count
