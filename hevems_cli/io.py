@@ -134,8 +134,14 @@ def write_parquet_atomic(df: pd.DataFrame | Mapping[str, np.ndarray], path: Path
     `df`: a DataFrame, or a mapping of column name -> 1-D array (written without pandas, the same
     file as its DataFrame would give). `options` go to `pyarrow.parquet.write_table` (e.g.
     compression="zstd")."""
-    import pyarrow as pa
     import pyarrow.parquet as pq
+
+    table = _parquet_table(df, metadata)
+    return atomic_write(path, lambda p: pq.write_table(table, p, **options))
+
+
+def _parquet_table(df, metadata: dict | None):
+    import pyarrow as pa
 
     table = _table_from_columns(df) if isinstance(df, Mapping) else None
     if table is None:
@@ -148,7 +154,31 @@ def write_parquet_atomic(df: pd.DataFrame | Mapping[str, np.ndarray], path: Path
         meta = dict(table.schema.metadata or {})
         meta.update({str(k).encode(): str(v).encode() for k, v in metadata.items()})
         table = table.replace_schema_metadata(meta)
-    return atomic_write(path, lambda p: pq.write_table(table, p, **options))
+    return table
+
+
+def stage_parquet(df: pd.DataFrame | Mapping[str, np.ndarray], path: Path, metadata: dict | None = None,
+                  **options) -> Path:
+    """The file write_parquet_atomic(df, path, ...) would write, as a temporary file beside `path`
+    (returned) that the caller renames over `path` (`os.replace`) or removes. A failed write
+    leaves nothing and raises the one-line OutputWriteError naming `path`."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    table = _parquet_table(df, metadata)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp, **options)
+        os.chmod(tmp, 0o666 & ~_umask())
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise write_failed(path, exc) from exc
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return Path(tmp)
 
 
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:

@@ -131,19 +131,22 @@ def _ingest_file(res: IngestResult, src: SourceConfig, path: Path, key: str, sha
     store, t = res.store, res.totals
     csha = config_sha256(src)
     entry = {"file": key, "source": src.name, "sha256": sha, "config_sha256": csha}
+    staging = store.staging(key)  # each trip is written as it is made, renamed into place at the end
     try:
         out = process_file(path, src, opts.reader, {"file": key, "sha256": sha, "config_sha256": csha},
-                           opts.csv_chunk_rows)
-    except BadFile as exc:
-        return _reject(res, entry, exc, opts.strict)
-    except OutputWriteError:  # its spill could not be written (a full temporary disk): the run stops
+                           opts.csv_chunk_rows, on_trip=staging.add)
+    except BaseException as exc:
+        staging.discard()
+        if isinstance(exc, BadFile):
+            return _reject(res, entry, exc, opts.strict)
+        if isinstance(exc, OSError) and not isinstance(exc, OutputWriteError):
+            # an output write (a trip, the CSV's spill) stops the run; any other: the input file's
+            return _reject(res, entry, unreadable(path, exc), opts.strict)
         raise
-    except OSError as exc:  # else process_file only reads: this is the input file's
-        return _reject(res, entry, unreadable(path, exc), opts.strict)
-    trips = store.unique_ids(key, out.trips)
-    written = sum(store.write_trip(tr) for tr in trips)
+    trips = out.trips
+    written = staging.commit()
     counts = {**{k: out.counts.get(k, 0) for k in COUNTS}, "repaired_s": out.counts.get("repaired_s", 0.0),
-              "rows_in": out.rows_in, "rows_out": sum(len(tr.frame) for tr in trips),
+              "rows_in": out.rows_in, "rows_out": sum(tr.row["samples"] for tr in trips),
               "trips_dropped_short": out.trips_dropped_short}
     ids = [tr.trip_id for tr in trips]
     store.record(key, {**entry, "status": "ok", "trips": ids, "counts": counts, "notes": out.notes},

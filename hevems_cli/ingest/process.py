@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -30,6 +31,7 @@ INGEST_VERSION = "2"
 # collision suffix: ids up to 150 characters keep every such name under the 255 bytes of a file name
 TRIP_ID_MAX = 150
 VEHICLE_ID_MAX = 64
+CONSISTENCY_COLUMNS = ("time_s", "speed_mps", "distance_m")  # what consistency() reads of a trip
 
 
 @dataclass
@@ -153,17 +155,21 @@ def _trip(clean: CleanLog, tv: np.ndarray, vv: np.ndarray, p: Piece, src: Source
 
 
 def process_file(path: Path, src: SourceConfig, reader: Reader, ctx: dict,
-                 csv_chunk_rows: int = CSV_CHUNK_ROWS, work_dir: Path | None = None) -> FileResult:
+                 csv_chunk_rows: int = CSV_CHUNK_ROWS, work_dir: Path | None = None,
+                 on_trip: Callable[[Trip], Trip] | None = None) -> FileResult:
     """All trips of one file, or `BadFile` (nothing of the file is kept). A CSV's channels are
-    spilled to a temporary folder (in `work_dir`, else the system's) for the time of the call."""
+    spilled to a temporary folder (in `work_dir`, else the system's) for the time of the call.
+    `on_trip`: called on each trip as soon as it is made (the batch stages its file), returning
+    the trip as kept; the trips in the result then hold only the columns the consistency checks
+    read (time, speed, distance), so that a file's trips are not all held at 1 s in memory."""
     raw = read_log(path, src, reader, csv_chunk_rows, work_dir)
     try:
-        return _process(path, raw, src, ctx)
+        return _process(path, raw, src, ctx, on_trip)
     finally:
         raw.channels.close()
 
 
-def _process(path: Path, raw: RawLog, src: SourceConfig, ctx: dict) -> FileResult:
+def _process(path: Path, raw: RawLog, src: SourceConfig, ctx: dict, on_trip) -> FileResult:
     clean = validate(raw, src)
     ok = np.isfinite(clean.speed_mps)
     every = bool(ok.all())  # the usual case: no copy of the whole time and speed arrays
@@ -176,6 +182,9 @@ def _process(path: Path, raw: RawLog, src: SourceConfig, ctx: dict) -> FileResul
     trips, logged = [], []
     for p in kept:
         trip, lg = _trip(clean, tv, vv, p, src, ctx)
+        if on_trip is not None:
+            trip = on_trip(trip)
+            trip.frame = trip.frame[list(CONSISTENCY_COLUMNS)].copy()
         trips.append(trip)
         logged.append(lg)
     notes = list(clean.notes)

@@ -16,6 +16,7 @@ import errno
 import fcntl
 import hashlib
 import json
+import os
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -36,7 +37,7 @@ from hevems_cli.catalog import (
     trip_path,
 )
 from hevems_cli.errors import InputError
-from hevems_cli.io import write_json_atomic, write_parquet_atomic
+from hevems_cli.io import stage_parquet, write_failed, write_json_atomic, write_parquet_atomic
 from hevems_cli.paths import SHIPPED_ROOT
 
 # float columns compress poorly with the defaults; zstd + byte-stream-split (no dictionary) saves ~35 %
@@ -142,36 +143,21 @@ class Store:
             return None
         return e
 
-    def unique_ids(self, key: str, trips: list) -> list:
-        """The trips of source file `key`, renamed where another file (or an earlier trip of this
-        one) already has the id: never two trips under one id, never an overwrite."""
+    def staging(self, key: str) -> Staging:
+        """Where the trips of source file `key` go as they are made (Staging)."""
         others = self.catalog["trip_id"][self.catalog["source_file"] != key] if len(self.catalog) else []
-        taken = set(map(str, others))
-        out = []
-        for t in trips:
-            tid, n = t.trip_id, 1
-            while tid in taken:
-                tid = f"{t.trip_id}-{id_suffix(key if n == 1 else f'{key}#{n}')}"
-                n += 1
-            taken.add(tid)
-            out.append(t if tid == t.trip_id else t.renamed(tid))
-        return out
+        return Staging(self, key, set(map(str, others)))
 
-    def write_trip(self, trip) -> bool:
-        """Write a trip unless the same content is already there; True when written."""
-        path = trip_path(self.root, trip.trip_id)
-        if path.exists():
-            try:
-                meta = pq.read_schema(path).metadata or {}
-                if meta.get(b"content_sha256", b"").decode() == trip.metadata["content_sha256"] and \
-                        meta.get(b"config_sha256", b"").decode() == trip.metadata["config_sha256"] and \
-                        meta.get(b"source_file", b"").decode() == trip.metadata["source_file"]:
-                    return False
-            except Exception:  # an unreadable file is simply replaced
-                pass
-        write_parquet_atomic(trip.frame, path, trip.metadata, **PARQUET_OPTIONS)
-        self.written.append(path.name)
-        return True
+    def same_on_disk(self, path: Path, trip) -> bool:
+        """The trip file at `path` holds this trip already (same content, config and source)."""
+        if not path.exists():
+            return False
+        try:
+            meta = pq.read_schema(path).metadata or {}
+        except Exception:  # an unreadable file is simply replaced
+            return False
+        return all(meta.get(k.encode(), b"").decode() == trip.metadata[k]
+                   for k in ("content_sha256", "config_sha256", "source_file"))
 
     def record(self, key: str, entry: dict, rows: list[dict], rejected: dict | None) -> None:
         """Replace everything known about one source file with this run's result."""
@@ -218,3 +204,46 @@ class Store:
                 out.append(name)
         self.written += out
         return out
+
+
+@dataclass
+class Staging:
+    """One source file's trips, each written as soon as it is made (a temporary file beside its
+    place, so a file's trips are not all held in memory), renamed into place only once the whole
+    file has passed (`commit`), else removed (`discard`): a rejected file still leaves nothing.
+    Trip ids are unique: a trip whose id another source file (or an earlier trip of this one)
+    already has gets a suffix from the file's name hash; never an overwrite."""
+
+    store: Store
+    key: str
+    taken: set[str]
+    files: list[tuple[Path, Path]] = field(default_factory=list)  # (temporary, final)
+
+    def add(self, trip):
+        """The trip under its unique id, its file staged unless the same content is on disk."""
+        tid, n = trip.trip_id, 1
+        while tid in self.taken:
+            tid = f"{trip.trip_id}-{id_suffix(self.key if n == 1 else f'{self.key}#{n}')}"
+            n += 1
+        self.taken.add(tid)
+        trip = trip if tid == trip.trip_id else trip.renamed(tid)
+        path = trip_path(self.store.root, trip.trip_id)
+        if not self.store.same_on_disk(path, trip):
+            self.files.append((stage_parquet(trip.frame, path, trip.metadata, **PARQUET_OPTIONS), path))
+        return trip
+
+    def commit(self) -> int:
+        """Rename the staged trips into place; how many were written."""
+        for tmp, path in self.files:
+            try:
+                os.replace(tmp, path)
+            except OSError as exc:
+                raise write_failed(path, exc) from exc
+            self.store.written.append(path.name)
+        n, self.files = len(self.files), []
+        return n
+
+    def discard(self) -> None:
+        for tmp, _path in self.files:
+            tmp.unlink(missing_ok=True)
+        self.files = []
