@@ -11,9 +11,11 @@ generation is not timed). Variants, all on that same file in the same run:
   file, Parquet + catalog writes into a fresh folder;
 - `hev ingest (openpyxl reader)`: the same pipeline with `ingest.reader=openpyxl`.
 
-Then peak memory (issue 29): the peak RSS of a fresh process ingesting one 10 Hz CSV of 1e5, 1e6
-and 3e6 rows (`--quick`: 1e4, 1e5, 3e5), read in chunks (`ingest.csv_chunk_rows`) against the whole
-file at once, with each size's growth over the smallest (`memory_table`, `bench_csv`).
+Then peak memory (issue 29, item 11): the peak RSS (VmHWM) of a fresh process ingesting one 10 Hz
+CSV of 1e5, 1e6 and 3e6 rows (`--quick`: 1e4, 1e5, 3e5), read in chunks (`ingest.csv_chunk_rows`)
+against the parser reading the whole file at once, with each size's growth over the smallest and
+the slope in bytes per extra row, and the peak of the throughput table's workbook
+(`memory_table`, `bench_csv`).
 
 Targets (issue 3): the whole ingest faster than openpyxl alone reads the file (ratio > 1) and at
 least 3x faster than the openpyxl-based ingest. Each variant runs `repeats` times (`--repeats`,
@@ -119,33 +121,43 @@ def _block() -> pd.DataFrame:
 
 
 _PEAK = """
-import contextlib, io, json, resource, sys
+import contextlib, io, json, re, sys
 from hevems_cli.ingest.batch import ingest_direct
 s = None
 if sys.argv[1] != "-":
     with contextlib.redirect_stdout(io.StringIO()):
         s = ingest_direct("can10hz", sys.argv[1], sys.argv[2], sys.argv[3], csv_chunk_rows=int(sys.argv[4]))
-print(json.dumps({"peak_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "summary": s}))
+hwm = re.search(r"VmHWM:\\s+(\\d+) kB", open("/proc/self/status").read())
+print(json.dumps({"peak_kb": int(hwm.group(1)), "summary": s}))
 """
 
 
-def peak_mb(csv: Path | None, work: Path, chunk_rows: int) -> float:
-    """Peak resident memory (MB) of a fresh process that ingests `csv` (None: only imports the ingest)."""
+def peak_mb(log: Path | None, work: Path, chunk_rows: int) -> float:
+    """Peak resident memory (MB) of a fresh process that ingests the folder `log` (None: only
+    imports the ingest). VmHWM, the peak of the process's own address space: ru_maxrss would also
+    count this (parent) process's memory at the fork, which Linux carries over the exec."""
     import json
     import subprocess
     import sys
 
-    args = ["-", "-", "-", "0"] if csv is None else [str(csv), str(work / "cat"), str(work / "run"), str(chunk_rows)]
+    args = ["-", "-", "-", "0"] if log is None else [str(log), str(work / "cat"), str(work / "run"), str(chunk_rows)]
     r = subprocess.run([sys.executable, "-c", _PEAK, *args], capture_output=True, text=True, check=True)
     out = json.loads(r.stdout.strip().splitlines()[-1])
-    if csv is not None:
+    if log is not None:
         assert out["summary"]["files_ok"] == 1, out["summary"]
     shutil.rmtree(work, ignore_errors=True)
     return out["peak_kb"] / 1024.0
 
 
-def memory_table(sizes: tuple[int, ...]) -> dict:
-    """Peak RSS per CSV size, chunked (the default ingest.csv_chunk_rows) against the whole file at once."""
+def _slope(rows: list[dict], key: str, i: int) -> float:
+    """Bytes of peak RSS per extra row from size i-1 to size i."""
+    a, b = rows[i - 1], rows[i]
+    return round((b[key] - a[key]) * 2**20 / (b["rows"] - a["rows"]), 1)
+
+
+def memory_table(sizes: tuple[int, ...], xlsx: Path | None = None) -> dict:
+    """Peak RSS per CSV size, chunked (the default ingest.csv_chunk_rows) against the parser reading
+    the whole file at once (csv_chunk_rows=0); the slope in bytes per extra row; one workbook."""
     from hevems_cli.configs.ingest import IngestOptions
 
     chunk = IngestOptions().csv_chunk_rows
@@ -159,25 +171,46 @@ def memory_table(sizes: tuple[int, ...]) -> dict:
         shutil.copy(path, log / f"MEM_{path.name.split('_', 2)[1]}.csv")
         whole = peak_mb(log, work / f"w{n}", 0)
         chunked = peak_mb(log, work / f"c{n}", chunk)
-        rows.append({"rows": n, "csv_mb": round(path.stat().st_size / 1e6, 1), "peak_mb_whole": round(whole),
-                     "peak_mb_chunked": round(chunked), "x_less_memory": round(whole / chunked, 2)})
+        shutil.rmtree(log, ignore_errors=True)
+        rows.append({"rows": n, "csv_mb": round(path.stat().st_size / 1e6, 1), "peak_mb_whole": round(whole, 1),
+                     "peak_mb_chunked": round(chunked, 1), "x_less_memory": round(whole / chunked, 2)})
         print(f"  {n:>9,} rows: whole {whole:.0f} MB, chunked {chunked:.0f} MB", flush=True)
+    book = None
+    if xlsx is not None:
+        log = work / "xlsx"
+        log.mkdir(parents=True, exist_ok=True)
+        shutil.copy(xlsx, log / xlsx.name)
+        book = {"file": xlsx.name, "mb": round(xlsx.stat().st_size / 1e6, 1), "peak_mb": round(peak_mb(log, work / "x", chunk), 1)}
     shutil.rmtree(work, ignore_errors=True)
     base = rows[0]
-    for r in rows:
+    for i, r in enumerate(rows):
         r["growth_whole"] = round(r["peak_mb_whole"] / base["peak_mb_whole"], 2)
         r["growth_chunked"] = round(r["peak_mb_chunked"] / base["peak_mb_chunked"], 2)
-    return {"chunk_rows": chunk, "import_floor_mb": round(floor), "rows": rows}
+        r["bytes_per_row_chunked"] = _slope(rows, "peak_mb_chunked", i) if i else None
+        r["bytes_per_row_whole"] = _slope(rows, "peak_mb_whole", i) if i else None
+    first, last = rows[0], rows[-1]
+    overall = round((last["peak_mb_chunked"] - first["peak_mb_chunked"]) * 2**20 / (last["rows"] - first["rows"]), 1)
+    return {"chunk_rows": chunk, "import_floor_mb": round(floor), "rows": rows, "bytes_per_row_chunked": overall,
+            "xlsx": book}
 
 
 def print_memory(mem: dict) -> None:
-    print(f"peak RSS of one `hev ingest` process per CSV size (10 Hz, 20 columns; imports alone: "
-          f"{mem['import_floor_mb']} MB); chunked = ingest.csv_chunk_rows={mem['chunk_rows']}, whole = 0")
+    print(f"peak RSS (VmHWM) of one `hev ingest` process per CSV size (10 Hz, 20 columns; imports alone: "
+          f"{mem['import_floor_mb']} MB); chunked = ingest.csv_chunk_rows={mem['chunk_rows']}, whole = 0 "
+          f"(the parser reads the file at once)")
     print(f"{'rows':>10} {'CSV MB':>8} {'whole MB':>9} {'chunked MB':>11} {'x less':>7} "
-          f"{'growth whole':>13} {'growth chunked':>15}")
+          f"{'growth whole':>13} {'growth chunked':>15} {'B/row whole':>12} {'B/row chunked':>14}")
     for r in mem["rows"]:
-        print(f"{r['rows']:>10,} {r['csv_mb']:>8.1f} {r['peak_mb_whole']:>9} {r['peak_mb_chunked']:>11} "
-              f"{r['x_less_memory']:>7.2f} {r['growth_whole']:>13.2f} {r['growth_chunked']:>15.2f}")
+        bw = "" if r["bytes_per_row_whole"] is None else f"{r['bytes_per_row_whole']:.1f}"
+        bc = "" if r["bytes_per_row_chunked"] is None else f"{r['bytes_per_row_chunked']:.1f}"
+        print(f"{r['rows']:>10,} {r['csv_mb']:>8.1f} {r['peak_mb_whole']:>9.0f} {r['peak_mb_chunked']:>11.0f} "
+              f"{r['x_less_memory']:>7.2f} {r['growth_whole']:>13.2f} {r['growth_chunked']:>15.2f} {bw:>12} {bc:>14}")
+    first, last = mem["rows"][0]["rows"], mem["rows"][-1]["rows"]
+    print(f"chunked slope {first:,} -> {last:,} rows: {mem['bytes_per_row_chunked']:.1f} bytes per extra row "
+          f"(B/row: the peak's growth from the size above, per extra row)")
+    if mem.get("xlsx"):
+        x = mem["xlsx"]
+        print(f"workbook {x['file']} ({x['mb']:.1f} MB .xlsx, one sheet, read whole by calamine): peak {x['peak_mb']:.0f} MB")
 
 
 def _run_variants(variants, repeats: int) -> dict[str, list[float]]:
@@ -266,8 +299,33 @@ def main(json_path: str | None = None, quick: bool = False, repeats: int | None 
           f"({ours['x_vs_openpyxl_read_spread']['min']:.2f}x); >= 3x faster than openpyxl ingest: "
           f"{verdict['ingest_3x_faster_than_openpyxl_ingest']} ({ours['x_vs_openpyxl_ingest_spread']['min']:.2f}x)")
     print()
-    out["memory"] = memory_table(MEMORY_ROWS_QUICK if quick else MEMORY_ROWS)
+    out["memory"] = memory_table(MEMORY_ROWS_QUICK if quick else MEMORY_ROWS, path)
     print_memory(out["memory"])
     if json_path:
         write_json_atomic(Path(json_path), out)
     return out
+
+
+def memory_main(quick: bool = False, json_path: str | None = None) -> dict:
+    """The peak-memory table alone, with its machine and command (`hev bench ingest` runs it after
+    the throughput table): `python -m hevems_cli.bench.ingest --memory [--quick]`."""
+    book = bench_file(ROWS_QUICK)
+    mem = memory_table(MEMORY_ROWS_QUICK if quick else MEMORY_ROWS, book)
+    out = {"machine": _machine(), "command": f"python -m hevems_cli.bench.ingest --memory{' --quick' if quick else ''}",
+           "memory": mem}
+    print()
+    print(f"machine: {out['machine']}")
+    print(f"command: {out['command']}")
+    print_memory(mem)
+    if json_path:
+        write_json_atomic(Path(json_path), out)
+    return out
+
+
+if __name__ == "__main__":
+    import sys
+
+    if "--memory" in sys.argv:
+        memory_main(quick="--quick" in sys.argv)
+    else:
+        main(quick="--quick" in sys.argv)
