@@ -1,7 +1,9 @@
-"""One file end to end in memory: read -> validate -> segment -> resample/repair -> derive -> check.
+"""One file end to end: read -> validate -> segment -> resample/repair -> derive -> check.
 
-Nothing is written here; the caller writes the trips only when the whole file passed, so a
-rejected file leaves no output at all.
+Nothing is written here (a CSV's channels go to a temporary spill, removed at the end); each trip
+is handed to the caller's `on_trip` as soon as it is made (the batch stages its file), and the
+caller puts the trips in place only when the whole file passed, so a rejected file leaves no
+output at all.
 """
 
 from __future__ import annotations

@@ -2,7 +2,9 @@
 
 Excel goes through fastexcel (Rust calamine), several times faster than openpyxl; an openpyxl
 reader is kept only so the benchmark can compare against it on the same file. Only the mapped
-columns are decoded. A bad file raises `BadFile` (an InputError) naming the file, the sheet/row/
+columns are decoded. A workbook is held in memory (calamine parses a sheet whole); a CSV is read
+in chunks whose channels go to a spill on disk (ingest/columns.py), only its time held whole.
+A bad file raises `BadFile` (an InputError) naming the file, the sheet/row/
 column and the mapping key, so the batch can quarantine it and go on; a config mistake raises a
 plain InputError, which stops the run.
 """
