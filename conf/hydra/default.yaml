@@ -13,3 +13,6 @@ callbacks:
   # after the parent run is closed: count the failed jobs (run_hydra exits 1 when any failed)
   sweep_outcome:
     _target_: hevems_cli.tracking.sweep.SweepOutcome
+  # hydra/launcher=ray_cluster: the Ray launcher's stop on SIGTERM/SIGINT (pipelines/ray_launcher.py)
+  ray_stop:
+    _target_: hevems_pipelines.ray_launcher.RayStop

@@ -5,7 +5,8 @@
   (`process_state`); the start time in clock ticks tells a reused pid.
 - A zombie (dead, not yet reaped: a detached recorder's parent may never reap it) counts as dead.
 - The stage runner forwards a signal to its job processes (`child_pids`) and waits for them to
-  exit (`wait_exited`).
+  exit (`wait_exited`); the Ray launcher makes sure no process of the local Ray it started outlives
+  it (`descendant_pids`).
 """
 
 from __future__ import annotations
@@ -69,16 +70,33 @@ def process_state(tags: dict) -> str:
     return "alive"
 
 
-def child_pids() -> list[int]:
-    """The direct children of this process (a process launcher's job processes)."""
-    me, found = os.getpid(), []
+def _children_by_parent() -> dict[int, list[int]]:
+    """ppid -> the pids of its children, for every process now in /proc."""
+    tree: dict[int, list[int]] = {}
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = _stat_fields(stat.parent.name)
-            if fields is not None and int(fields[1]) == me:
-                found.append(int(stat.parent.name))
+            if fields is not None:
+                tree.setdefault(int(fields[1]), []).append(int(stat.parent.name))
         except (ValueError, IndexError):
             continue
+    return tree
+
+
+def child_pids() -> list[int]:
+    """The direct children of this process (a process launcher's job processes)."""
+    return _children_by_parent().get(os.getpid(), [])
+
+
+def descendant_pids(root: int | None = None) -> list[int]:
+    """Every process below `root` (default: this one), children before grandchildren: a local Ray's
+    gcs_server and raylet, and the raylet's workers."""
+    tree, found = _children_by_parent(), []
+    todo = [os.getpid() if root is None else root]
+    while todo:
+        kids = tree.get(todo.pop(0), [])
+        found += kids
+        todo += kids
     return found
 
 
