@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import os
 import signal
+import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from hevems_cli.errors import StageInterrupted
 from hevems_cli.tracking import liveness
+from hevems_cli.tracking.sweep import JOB_STATUS
 from hevems_pipelines.runner import CHILD_GRACE_S
 
 log = logging.getLogger(__name__)
@@ -99,7 +101,10 @@ def _ray_session(init: dict[str, Any]):
     try:
         if not ray.is_initialized():
             log.info("Initializing ray with config: %s", init)
-            ray.init(**init)
+            try:
+                ray.init(**init)
+            except SystemExit:  # Ray's own SIGTERM handlers, set while it starts: no job runs yet
+                raise StageInterrupted(signal.SIGTERM) from None
         for sig in previous:  # over Ray's own (Python and C) handlers
             signal.signal(sig, stop.note)
         yield stop
@@ -112,19 +117,23 @@ def _ray_session(init: dict[str, Any]):
 
 
 def _shutdown(ray, before: set[int]) -> None:
-    """`ray.shutdown()`; the processes of a local Ray started here (gcs_server, raylet, workers:
-    this process's descendants but those of `before`) that outlive it are killed after
-    `LEFTOVER_WAIT_S`. A cluster's processes are no descendants of the launcher."""
+    """`ray.shutdown()` and, for a local Ray started here (this process's descendants but those
+    of `before`: gcs_server, raylet, workers; a cluster's processes are none), whatever of it
+    outlives `ray.shutdown` by `LEFTOVER_WAIT_S` killed."""
     ours = [pid for pid in liveness.descendant_pids() if pid not in before]
     ray.shutdown()
-    for pid in liveness.wait_exited(ours, LEFTOVER_WAIT_S, poll_s=0.05):
+    _kill(liveness.wait_exited(ours, LEFTOVER_WAIT_S, poll_s=0.05))
+
+
+def _kill(pids: list[int]) -> None:
+    for pid in pids:
         try:
             os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
 
 
-def _wait_or_stop(ray, refs: list, stop: _StopRequest) -> None:
+def _wait_or_stop(ray, refs: list, stop: _StopRequest, sweep_dir: Path) -> None:
     """Wait for every job; on a noted signal, cancel them all (each running job checkpoints and
     closes its run KILLED), give them `CHILD_GRACE_S` to end, and raise `StageInterrupted`."""
     pending = list(refs)
@@ -134,8 +143,17 @@ def _wait_or_stop(ray, refs: list, stop: _StopRequest) -> None:
         return
     for ref in refs:
         ray.cancel(ref, force=False)
-    ray.wait(refs, num_returns=len(refs), timeout=CHILD_GRACE_S)
+    deadline = time.monotonic() + CHILD_GRACE_S
+    while time.monotonic() < deadline:
+        ready, _ = ray.wait(refs, num_returns=len(refs), timeout=WAIT_ROUND_S)
+        if len(ready) == len(refs) or not _unclosed_jobs(sweep_dir):
+            break
     raise StageInterrupted(stop.signum)
+
+
+def _unclosed_jobs(sweep_dir: Path) -> list[Path]:
+    """The started jobs (a `.hydra` folder) that have not written their `job_status.json` yet."""
+    return [p.parent for p in sweep_dir.rglob(".hydra") if p.is_dir() and not (p.parent / JOB_STATUS).exists()]
 
 
 def launch(launcher, job_overrides, initial_job_idx: int) -> list[JobReturn]:
@@ -153,7 +171,7 @@ def launch(launcher, job_overrides, initial_job_idx: int) -> list[JobReturn]:
     with _ray_session(init) as stop:
         job = ray.remote(**remote)(_run_job) if remote else ray.remote(_run_job)
         refs = [_submit(launcher, job, overrides, initial_job_idx + i) for i, overrides in enumerate(job_overrides)]
-        _wait_or_stop(ray, refs, stop)
+        _wait_or_stop(ray, refs, stop, sweep_dir)
         return ray.get(refs)
 
 

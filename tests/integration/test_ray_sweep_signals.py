@@ -42,16 +42,20 @@ def _training_runs(mc, exp_name: str) -> int:
     return sum(1 for r in mc.search_runs([exp.experiment_id]) if r.data.metrics)
 
 
-def _ray_processes(pid: int) -> dict[int, str]:
-    """pid -> name of the processes below the sweep's (its local Ray: gcs_server, raylet, workers)."""
-    return {p: _name(p) for p in liveness.descendant_pids(pid)}
-
-
-def _name(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/comm").read_text().strip()
-    except OSError:
-        return ""
+def _ray_processes(root: int) -> dict[int, str]:
+    """pid -> name of the processes below the sweep's (its local Ray: gcs_server, raylet, workers),
+    read from `ps` (not the launcher's own /proc walk, which this checks)."""
+    rows = subprocess.run(["ps", "-e", "-o", "pid=,ppid=,comm="], capture_output=True, text=True, check=True).stdout
+    procs = [(int(pid), int(ppid), name) for pid, ppid, name in (r.split(None, 2) for r in rows.splitlines() if r.strip())]
+    found: dict[int, str] = {}
+    todo = [root]
+    while todo:
+        parent = todo.pop()
+        for pid, ppid, name in procs:
+            if ppid == parent and pid not in found:
+                found[pid] = name
+                todo.append(pid)
+    return found
 
 
 def _interrupt_mid_run(workdir: Path, common: list[str], sig: int):
@@ -62,7 +66,7 @@ def _interrupt_mid_run(workdir: Path, common: list[str], sig: int):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     mc = tracking.client()
     try:
-        deadline = time.monotonic() + 400
+        deadline = time.monotonic() + 600  # a loaded machine: Ray itself took minutes to start
         while _training_runs(mc, "hev-train") < 2 and time.monotonic() < deadline:
             assert proc.poll() is None, proc.communicate()
             time.sleep(1.0)
