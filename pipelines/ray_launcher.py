@@ -8,8 +8,10 @@ checkpointed, their runs stayed RUNNING and the process aborted (exit 134). This
 same jobs with the same config node (`hydra.launcher.ray.init` / `.remote`), and:
 
 - starts Ray with SIGINT ignored, which the processes of a local Ray inherit (gcs_server and the
-  raylet are in the terminal's process group: a Ctrl-C killed them, and the jobs with them), then
-  puts back handlers of its own that only note the signal (`_StopRequest`);
+  raylet are in the terminal's process group, which a Ctrl-C reaches: the jobs would lose their
+  raylet), then puts back handlers of its own that only note the signal (`_StopRequest`). The
+  price: a Ctrl-C while Ray starts is lost; a SIGTERM then (Ray's `sys.exit`) is the sweep's
+  stop before any job ran;
 - waits for the jobs in short `ray.wait` rounds; on a signal it cancels every job
   (`ray.cancel(force=False)`: Ray calls the SIGINT handler of a running job, the stage runner's
   `interruptible()`, so the job finishes its round, checkpoints and ends its run KILLED, as on
