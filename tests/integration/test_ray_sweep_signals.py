@@ -89,6 +89,7 @@ def test_a_signal_to_a_ray_sweep_checkpoints_every_job_and_leaves_no_ray_process
               "train.checkpoint_every=100000", "train.log_every=1"]  # no checkpoint but the one at the signal
     proc, err, wall_s, t_signal, ray_pids = _interrupt_mid_run(workdir, common, sig)
     assert {"raylet", "gcs_server"} <= set(ray_pids.values()), ray_pids  # the right processes are watched
+    print(f"{signal.Signals(sig).name}: exit {proc.returncode} {wall_s:.1f} s after the signal")  # the figure in the docs
     assert proc.returncode == 128 + sig, err[-3000:]
     assert wall_s < EXIT_WITHIN_S, (wall_s, err[-3000:])
     assert "Traceback" not in err and "*** SIGTERM received" not in err, err[-3000:]
