@@ -25,8 +25,21 @@ TESTS = Path(__file__).resolve().parent
 
 TIERS = ("unit", "integration")
 
+# files whose tests take 40-105 s each on 2 cores (pytest --durations): with the `slow` ones they
+# are handed out first, so that no worker is left running one of them at the end while the other
+# idles (-n logical: xdist gives each worker its next test as it finishes one, in this order;
+# --dist loadgroup hands out the xdist_group files, several tests each, before single tests)
+LONG_FIRST = ("test_pipeline_smoke.py", "test_agents_training.py", "test_sweep_signals.py",
+              "test_store_concurrency.py", "test_docs.py", "test_launchers.py", "test_kill_resume.py")
+
+
+def _long(item) -> bool:
+    return Path(item.path).name in LONG_FIRST or item.get_closest_marker("slow") is not None
+
+
 def pytest_collection_modifyitems(config, items):
-    """Mark each test with the tier of its folder (tests/unit/... -> `unit`)."""
+    """Mark each test with the tier of its folder (tests/unit/... -> `unit`); the long tests first
+    (a stable sort: the order within each part is pytest's)."""
     for item in items:
         try:
             top = Path(item.path).resolve().relative_to(TESTS).parts[0]
@@ -34,6 +47,7 @@ def pytest_collection_modifyitems(config, items):
             continue
         if top in TIERS:
             item.add_marker(getattr(pytest.mark, top))
+    items.sort(key=lambda item: not _long(item))
 
 @pytest.fixture(scope="session")
 def empty_store(tmp_path_factory) -> Path:

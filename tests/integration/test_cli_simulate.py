@@ -11,11 +11,12 @@ from typer.testing import CliRunner
 
 from hevems_cli import tracking
 from hevems_cli.cli import app
+from tests.inprocess import run_hev as _hev  # in this process: the `hev` process is not what these check
 
 runner = CliRunner()
 
 
-def _hev(*args, cwd=None, env=None):
+def _hev_process(*args, cwd=None, env=None):
     return subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], capture_output=True, text=True,
                           cwd=cwd, env=env, timeout=300)
 
@@ -112,7 +113,7 @@ def test_cycles_lists_the_shipped_cycles():
 
 
 def test_multirun_has_one_parent_and_a_child_per_job_and_survives_a_failing_job(workdir):
-    res = _hev("simulate", "-m", "cycle=nycc,us06", "plots=false", f"hydra.sweep.dir={workdir}/sweep",
+    res = _hev_process("simulate", "-m", "cycle=nycc,us06", "plots=false", f"hydra.sweep.dir={workdir}/sweep",
                cwd=workdir)
     # the sweep goes on past the failed job, then says so and exits non-zero
     assert res.returncode == 1, res.stderr

@@ -23,6 +23,7 @@ from hevems_cli.model.api import TRAJECTORY_COLUMNS, prepare_steps
 from hevems_cli.model.build import build_powertrain
 from hevems_cli.tracking import StageRun
 from hevems_pipelines import dp as pipeline
+from tests.inprocess import run_hev
 
 HEV = str(Path(sys.executable).with_name("hev"))
 SUMMARY_KEYS = {"fuel_g", "fuel_l_per_100km", "mpg", "soc_final", "cost_total", "soc_points", "action_points",
@@ -31,9 +32,15 @@ COARSE = ["dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.progress=false"]
 
 
 def _hev(tmp_path, *args, timeout=120):
+    """`hev dp ARGS` through the console script, in its own process."""
     env = dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp_path}/mlflow.db")
     return subprocess.run([HEV, "dp", *args], cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=timeout)
+
+
+def _hev_here(tmp_path, *args):
+    """The same command in this process (tests/inprocess.py), where the process is not what is checked."""
+    return run_hev("dp", *args, cwd=tmp_path, env=dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp_path}/mlflow.db"))
 
 
 def test_cli_udds_outputs_and_mlflow(tmp_path):
@@ -66,7 +73,7 @@ def test_cli_udds_outputs_and_mlflow(tmp_path):
 
 def test_cli_sweep(tmp_path):
     # MLflow parent/child runs are the stage framework's; here the sweep itself, without tracking
-    r = _hev(tmp_path, "-m", "cycle=udds,hwfet", f"hydra.sweep.dir={tmp_path}/sweep", "tracking.enabled=false",
+    r = _hev_here(tmp_path, "-m", "cycle=udds,hwfet", f"hydra.sweep.dir={tmp_path}/sweep", "tracking.enabled=false",
              *COARSE)
     assert r.returncode == 0, r.stderr
     summaries = [json.loads((tmp_path / "sweep" / str(i) / "summary.json").read_text()) for i in (0, 1)]
@@ -88,7 +95,7 @@ def test_pipeline_uses_the_cache(tmp_path, monkeypatch):
 
 
 def test_cli_infeasible_cycle_is_one_line(tmp_path):
-    r = _hev(tmp_path, "cycle=us06", f"hydra.run.dir={tmp_path}/out", "tracking.enabled=false", *COARSE)
+    r = _hev_here(tmp_path, "cycle=us06", f"hydra.run.dir={tmp_path}/out", "tracking.enabled=false", *COARSE)
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("hev dp:")]
     assert len(lines) == 1 and "infeasible" in lines[0] and "trace_miss" in lines[0]
@@ -96,7 +103,7 @@ def test_cli_infeasible_cycle_is_one_line(tmp_path):
 
 
 def test_cli_config_typo_names_the_key(tmp_path):
-    r = _hev(tmp_path, "dp.soc_stepp=0.01")
+    r = _hev_here(tmp_path, "dp.soc_stepp=0.01")
     assert r.returncode == 2
     assert "soc_stepp" in r.stderr and "Traceback" not in r.stderr
 
@@ -104,7 +111,7 @@ def test_cli_config_typo_names_the_key(tmp_path):
 def test_an_unknown_group_option_lists_every_option_on_one_line(tmp_path):
     from hevems_cli.paths import CONF_DIR
 
-    r = _hev(tmp_path, "cycle=nope")
+    r = _hev_here(tmp_path, "cycle=nope")
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "Traceback" not in r.stderr

@@ -1,18 +1,13 @@
-"""`hev simulate controller=ecms` in a process: the contract summary and one-line errors.
-(The controller itself: tests/unit/test_ecms.py.)"""
+"""`hev simulate controller=ecms` through the CLI (in this process, tests/inprocess.py): the contract
+summary and one-line errors. (The controller itself: tests/unit/test_ecms.py.)"""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
-
-def _hev(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
+from tests.inprocess import run_hev as _hev
 
 
 def test_simulate_ecms_writes_the_contract_summary(workdir):

@@ -265,15 +265,12 @@ def test_eval_tracked_in_the_background_finds_the_stores_train_runs(workdir, sho
 
 
 def test_eval_bad_input_is_one_line(workdir, short_csv):
-    import subprocess
-    import sys
+    from tests.inprocess import run_hev  # in this process: the stage's answer is checked, not the process
 
-    cmd = [sys.executable, "-m", "hevems_cli.cli", "eval", "file", f"cycle.path={short_csv}", *GRID_ARGS,
-           "tracking.enabled=false"]
-    res = subprocess.run([*cmd, "eval.runs=[nonexistent-thing]"], capture_output=True, text=True, cwd=workdir,
-                         timeout=300)
+    cmd = ["eval", "file", f"cycle.path={short_csv}", *GRID_ARGS, "tracking.enabled=false"]
+    res = run_hev(*cmd, "eval.runs=[nonexistent-thing]", cwd=workdir)
     assert res.returncode == 2
     err = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(err) == 1 and err[0].startswith("hev eval: error: eval.runs:"), res.stderr
-    res = subprocess.run([*cmd, "eval.correction_eta=high"], capture_output=True, text=True, cwd=workdir, timeout=300)
+    res = run_hev(*cmd, "eval.correction_eta=high", cwd=workdir)
     assert res.returncode == 2 and "eval.correction_eta" in res.stderr

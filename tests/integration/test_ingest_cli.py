@@ -1,4 +1,6 @@
-"""`hev ingest` through the real console script: defaults, MLflow logging, strict mode, bad config."""
+"""`hev ingest` through the CLI: defaults, MLflow logging, strict mode, bad config. The default run
+goes through the real console script in its own process; the others run in this process
+(tests/inprocess.py: their outputs are checked, not the process)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import pandas as pd
 import pytest
 
 from hevems_cli.ingest.synthetic import bad_log, write_xlsx
+from tests.inprocess import run_hev
 
 HEV = str(Path(sys.executable).with_name("hev"))
 
@@ -22,6 +25,12 @@ def hev(args, cwd, env=None, timeout=180):
     return subprocess.run([HEV, "ingest", *args], cwd=cwd, env=e, capture_output=True, text=True, timeout=timeout)
 
 
+def hev_here(args, cwd, env=None):
+    import os
+
+    return run_hev("ingest", *args, cwd=cwd, env={**os.environ, **(env or {})})
+
+
 @pytest.fixture
 def logs(tmp_path, ingest_base_log):
     d = tmp_path / "logs"
@@ -31,7 +40,7 @@ def logs(tmp_path, ingest_base_log):
 
 
 def test_batch_with_a_bad_file_exits_0_and_logs_to_mlflow(workdir, logs):
-    r = hev(["source=can10hz", f"input={logs}", "output=cat", "hydra.run.dir=run", "ingest.progress=false"], workdir)
+    r = hev_here(["source=can10hz", f"input={logs}", "output=cat", "hydra.run.dir=run", "ingest.progress=false"], workdir)
     assert r.returncode == 0, r.stderr
     assert "rejected" in r.stdout and "BAD_2007-04-09.xlsx" in r.stdout
     summary = json.loads((workdir / "run" / "summary.json").read_text())
@@ -50,7 +59,7 @@ def test_batch_with_a_bad_file_exits_0_and_logs_to_mlflow(workdir, logs):
 
 def test_strict_mode_stops_with_one_line_and_exit_2(tmp_path, logs):
     (logs / "GOOD_2007-04-09.xlsx").unlink()
-    r = hev(["source=can10hz", f"input={logs}", "output=cat", "hydra.run.dir=run", "ingest.strict=true",
+    r = hev_here(["source=can10hz", f"input={logs}", "output=cat", "hydra.run.dir=run", "ingest.strict=true",
              "tracking.enabled=false"], tmp_path)
     assert r.returncode == 2
     err = [ln for ln in r.stderr.splitlines() if ln.startswith("hev ingest: error:")]
@@ -59,7 +68,7 @@ def test_strict_mode_stops_with_one_line_and_exit_2(tmp_path, logs):
 
 
 def test_bad_source_name_is_rejected_naming_the_group(tmp_path):
-    r = hev(["source=nope", "tracking.enabled=false"], tmp_path)
+    r = hev_here(["source=nope", "tracking.enabled=false"], tmp_path)
     assert r.returncode == 2
     assert "source" in r.stderr and "nope" in r.stderr and "Traceback" not in r.stderr
 

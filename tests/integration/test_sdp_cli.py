@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from hevems_cli.model.api import TRAJECTORY_COLUMNS
 from hevems_cli.sdp import driver_model as dm
+from tests.inprocess import run_hev
 
-HEV = str(Path(sys.executable).with_name("hev"))
 TRIPS = ["cmap_4112082_1_20070703T072005", "cmap_4112082_1_20070703T134035", "cmap_4112082_1_20070703T163548"]
 ARGS = [f"driver.trips=[{','.join(TRIPS)}]", "sdp.soc_step=0.01", "sdp.pe_step_w=2000", "sdp.tol_g=0.5",
         "cycle=catalog", "cycle.trip_id=cmap_4116361_1_20070313T135528",
@@ -22,9 +19,8 @@ ARGS = [f"driver.trips=[{','.join(TRIPS)}]", "sdp.soc_step=0.01", "sdp.pe_step_w
 
 
 def _hev(tmp_path, out, *args, stage="sdp"):
-    env = dict(os.environ, HEV_NO_PROGRESS="1")
-    return subprocess.run([HEV, stage, *ARGS, f"hydra.run.dir={out}", *args], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=300)
+    """In this process (tests/inprocess.py): the stage's outputs are checked, not its process."""
+    return run_hev(stage, *ARGS, f"hydra.run.dir={out}", *args, cwd=tmp_path, env=dict(os.environ, HEV_NO_PROGRESS="1"))
 
 
 def test_cli_outputs_and_cache(tmp_path):

@@ -21,6 +21,7 @@ from hevems_cli.configs import compose_typed
 from hevems_cli.errors import HevError, StageInterrupted
 from hevems_pipelines import runs as runs_stage
 from hevems_pipelines.runner import interruptible, sweep_variants
+from tests.inprocess import run_hev
 
 # unusable, read-only, new stores, and stages that meet a store that does not exist yet
 # (tests/conftest.py `workdir`: new_store leaves the store to the stages)
@@ -29,8 +30,9 @@ NO_TRACKING = "tracking.enabled=false"
 
 
 def _hev(*args, cwd, env=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=timeout)
+    """In this process (tests/inprocess.py): these check the stage runner's answers, not the process;
+    signals and a dying store keep their own processes below. `timeout` is a subprocess's only."""
+    return run_hev(*args, cwd=cwd, env=env)
 
 
 def _one_error_line(res, stage: str) -> str:

@@ -18,6 +18,7 @@ import pytest
 from hevems_cli import tracking
 from hevems_cli.agents.safe_load import load_torch
 from hevems_cli.bench import short_cycle_csv
+from tests.inprocess import run_hev
 
 EXIT_WITHIN_S = 10.0  # the target, fixed before the run
 
@@ -64,10 +65,9 @@ def test_a_signal_to_a_joblib_sweep_checkpoints_every_job_and_exits_in_seconds(w
         ckpt_path = workdir / "sweep" / job / "checkpoints" / "last.pt"
         assert ckpt_path.stat().st_mtime >= t_signal - 1
         episodes = load_torch(ckpt_path, "checkpoint")["loop"]["episode"]
-        res = subprocess.run([sys.executable, "-m", "hevems_cli.cli", "train", *common, f"seed={seed}",
-                              f"train.episodes={episodes + 1}", f"resume={workdir / 'sweep' / job}",
-                              f"hydra.run.dir={workdir}/resumed{job}"], cwd=workdir, capture_output=True, text=True,
-                             timeout=600)
+        # the resume in this process (tests/inprocess.py): what it reads is the checkpoint, not a process
+        res = run_hev("train", *common, f"seed={seed}", f"train.episodes={episodes + 1}",
+                      f"resume={workdir / 'sweep' / job}", f"hydra.run.dir={workdir}/resumed{job}", cwd=workdir)
         assert res.returncode == 0, res.stderr[-2000:]
     resumed = [r for r in mc.search_runs([tracking.experiment_id(mc, "hev-train")])
                if r.data.tags.get("upstream.resumed_from")]

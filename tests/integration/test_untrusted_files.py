@@ -9,7 +9,6 @@ import json
 import os
 import pickle
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +32,11 @@ class Payload:
 
 
 def _hev(*args, cwd: Path, timeout: int = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{cwd / 'mlflow.db'}"})
+    """In this process (tests/inprocess.py): a payload that ran would make its marker here as well.
+    `timeout` is a subprocess's only."""
+    from tests.inprocess import run_hev
+
+    return run_hev(*args, cwd=cwd, env={**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{cwd / 'mlflow.db'}"})
 
 
 def _one_error_line(res, stage: str) -> str:
