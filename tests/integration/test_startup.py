@@ -382,3 +382,27 @@ def test_a_dp_cache_hit_loads_no_pandas_and_writes_the_same_trajectory(workdir):
     assert "pyarrow.parquet" in imported and not [m for m in imported if m.split(".")[0] == "pandas"]
     assert json.loads((workdir / "hit" / "summary.json").read_text())["cache_hit"] is True
     assert (workdir / "hit" / "trajectory.parquet").read_bytes() == (workdir / "first" / "trajectory.parquet").read_bytes()
+
+
+HELP_IMPORTS = """
+import sys
+from hevems_cli.cli import app
+try:
+    app(sys.argv[1:])
+except SystemExit as exc:
+    assert exc.code == 0, exc.code
+print("MODULES", *sorted({m.split(".")[0] for m in sys.modules}))
+"""
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--version"], ["cycles", "--help"]])
+def test_hev_help_and_version_import_no_stage_library(argv, workdir):
+    """`hev --help` and friends stay a fraction of a second (hevems_cli/cli.py imports each command's
+    modules inside it): none of MLflow, torch, matplotlib, pandas, Hydra, numba or numpy is loaded."""
+    res = subprocess.run([sys.executable, "-c", HELP_IMPORTS, *argv], cwd=workdir, capture_output=True, text=True,
+                         timeout=120, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert res.returncode == 0, res.stderr
+    loaded = set(res.stdout.splitlines()[-1].split()[1:])
+    assert "typer" in loaded and "hevems_cli" in loaded  # the listing is there ...
+    heavy = {"mlflow", "torch", "matplotlib", "pandas", "hydra", "omegaconf", "numba", "numpy", "sqlalchemy"}
+    assert not loaded & heavy, sorted(loaded & heavy)  # ... without any of these
