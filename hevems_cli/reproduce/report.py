@@ -86,6 +86,35 @@ def multi_trip_md(multi: dict) -> list[str]:
     return lines
 
 
+CLASSICAL_CAUSAL = ("ecms", "sdp")  # the causal controllers a learned one must beat (issue 26 item 6)
+
+
+def goal_md(ot: dict) -> list[str]:
+    """Issue 26 item 6 read off the over-trips table: is a learned controller's median % of DP at or
+    above the better of A-ECMS and SDP, with both shares met? Else the frontier: the best learned
+    median beside the two."""
+    methods = ot.get("methods") or {}
+    classical = {k: methods[k] for k in CLASSICAL_CAUSAL if methods.get(k, {}).get("pct_of_dp_median") is not None}
+    learned = {k: m for k, m in methods.items()
+               if k not in ("dp", "rule", *CLASSICAL_CAUSAL) and m.get("pct_of_dp_median") is not None}
+    if not classical or not learned:
+        return []
+    bar_name = max(classical, key=lambda k: classical[k]["pct_of_dp_median"])
+    bar = classical[bar_name]["pct_of_dp_median"]
+    reached = [k for k, m in learned.items() if m["pct_of_dp_median"] >= bar and m["meets_targets"]]
+    best = max(learned, key=lambda k: learned[k]["pct_of_dp_median"])
+    b = learned[best]
+    frontier = (f"best learned median {best} {b['pct_of_dp_median']:.2f} % of DP (cost / DP {b['cost_ratio_median']:.3f}, "
+                f"targets {'met' if b['meets_targets'] else 'not met'}) beside "
+                + ", ".join(f"{k} {m['pct_of_dp_median']:.2f} % (cost / DP {m['cost_ratio_median']:.3f})"
+                            for k, m in classical.items()))
+    if reached:
+        return ["", f"Goal (a learned controller at or above the better of {', '.join(classical)}, {bar:.2f} % of DP "
+                f"({bar_name}), with both targets met): reached by {', '.join(reached)}; {frontier}."]
+    return ["", f"Goal (a learned controller at or above the better of {', '.join(classical)}, {bar:.2f} % of DP "
+            f"({bar_name}), with both targets met): not reached; the frontier: {frontier}."]
+
+
 def over_trips_md(ot: dict) -> list[str]:
     """Issue 26 item 5: every method over the held-out trips x seeds, shares of runs meeting each bound."""
     if not ot.get("methods"):
@@ -270,7 +299,7 @@ def markdown(res: dict, figs: list[str], out: Path) -> str:
               "## % of DP on every evaluation cycle", "", *cycles_md(res["cycles"]), "",
               "## Multi-trip (\"human-like\") training, held-out vehicles", "", *multi_trip_md(res["multi_trip"]), "",
               "## Causal controllers judged over trips (held-out vehicles)", "",
-              *over_trips_md(res.get("over_trips") or {}), "",
+              *over_trips_md(res.get("over_trips") or {}), *goal_md(res.get("over_trips") or {}), "",
               "## Human-like: does a driver's own history help? (held-out households)", "",
               *humanlike_md(res.get("humanlike") or {}), "",
               "## Ablations (ddpg_expert, one guidance piece off)", "", *ablations_md(res["ablations"]), "",

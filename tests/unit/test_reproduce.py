@@ -340,6 +340,25 @@ def test_causal_controllers_judged_over_trips_by_hand(tmp_path):
     assert "| sdp | 3 | 3 | 2/3 (67 %) | 2/3 (67 %) | 1/3 (33 %) | no | 98.00 | 97.00 | 1.050 | 1.075 |" in md
 
 
+def test_the_goal_is_read_against_the_better_classical_causal_controller():
+    """Item 6 of issue 26: reached only by a learned method at or above the better of ecms and sdp
+    (here ecms, 99.4) that also meets both shares; otherwise the page names the frontier."""
+    from hevems_cli.reproduce.report import goal_md
+
+    def m(pct, ok, cost=1.04):
+        return {"pct_of_dp_median": pct, "meets_targets": ok, "cost_ratio_median": cost}
+
+    methods = {"dp": m(100.0, True, 1.0), "rule": m(95.0, False), "ecms": m(99.4, False, 1.09),
+               "sdp": m(99.2, False), "a": m(99.5, False), "b": m(99.3, True)}
+    text = "".join(goal_md({"methods": methods}))
+    assert "not reached" in text and "99.40 % of DP (ecms)" in text
+    assert "best learned median a 99.50 %" in text  # above ecms but its shares miss: not the goal
+    methods["c"] = m(99.4, True)  # at the bar, both shares met
+    text = "".join(goal_md({"methods": methods}))
+    assert "reached by c;" in text and "not reached" not in text
+    assert goal_md({"methods": {"dp": m(100.0, True), "a": m(99.0, True)}}) == []  # no classical causal row
+
+
 def test_humanlike_is_a_step_of_the_full_profile_and_its_tables_reach_the_page(tmp_path):
     """The full profile runs `hev experiment humanlike` with its agent after the multi-trip steps;
     its summary.json (the stage's summary_doc) becomes the page's section with each household's
