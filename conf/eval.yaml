@@ -6,7 +6,10 @@ defaults:
   - hydra: default
   - vehicle: prius
   - cycle: cycle2
+  - split: null
   - _self_
+  # a cross-validated study (conf/study/NAME.yaml: its split and folds; docs/study.md)
+  - study: null
 
 hydra:
   job:

@@ -10,7 +10,10 @@ defaults:
   - cycle: udds
   - agent: ddpg_expert
   - expert: dp
+  - split: null
   - _self_
+  # a cross-validated study (conf/study/NAME.yaml: its split and folds; docs/study.md)
+  - study: null
   - experiment: null
   # what an experiment sets for one algorithm only (conf/experiment_agent/EXPERIMENT_AGENT.yaml)
   - optional experiment_agent@agent: ${experiment}_${agent}

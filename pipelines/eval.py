@@ -188,10 +188,14 @@ def _track(run: StageRun, cycle: str, methods: dict[str, dict], sources: list[ev
         run.log_artifact(path, artifact_dir)
 
 
-def run(cfg: EvalConfig, out_dir: Path, run: StageRun) -> dict:
+def run(cfg: EvalConfig, out_dir: Path, run: StageRun, sources: list[eval_sources.PolicySource] | None = None) -> dict:
+    if cfg.split is not None:  # every held-out trip of the split's fold (docs/study.md)
+        from hevems_pipelines import fold_eval
+
+        return fold_eval.run(cfg, out_dir, run)
     t_start = time.perf_counter()
     case = _case(cfg, run)
-    sources = _sources(cfg, run)
+    sources = _sources(cfg, run) if sources is None else sources
     runs = _run_methods(case, sources)
     ref, table, curve_s = _reference(case, runs)
     methods = _score_methods(case, ref, runs, sources)

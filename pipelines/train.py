@@ -18,13 +18,15 @@ from hevems_cli.agents import trainer
 from hevems_cli.agents.callbacks import Checkpointing
 from hevems_cli.agents.checkpoint import CHECKPOINT, config_dict, load_checkpoint
 from hevems_cli.agents.data import TrainingData
+from hevems_cli.agents.held_out import held_out_scores
 from hevems_cli.agents.loop import Callback, Session
-from hevems_cli.agents.policy import save_policy
+from hevems_cli.agents.policy import Policy, save_policy
 from hevems_cli.configs.train import TrainConfig
 from hevems_cli.env.factor_action import action_meta
 from hevems_cli.errors import StageInterrupted
 from hevems_cli.io import atomic_write, write_parquet_atomic
 from hevems_cli.plots import _save, plot_soc, plt
+from hevems_cli.splits import with_split_cycles
 from hevems_cli.tracking import StageRun
 
 
@@ -60,6 +62,9 @@ def train(cfg: TrainConfig, out_dir: Path | None = None, run: StageRun | None = 
     """Train and write the outputs under `out_dir` (none: nothing written); returns the summary."""
     t_start = time.perf_counter()
     run = run if run is not None else StageRun()
+    cfg, split = with_split_cycles(cfg)
+    if split is not None:  # how `hev eval split=...` finds the policies of its fold (docs/study.md)
+        run.set_tags({"hev.split": split.key, "hev.seed": str(cfg.seed)})
     checkpoint = load_checkpoint(cfg.resume, cfg) if cfg.resume else None
     if checkpoint is not None:
         run.link_upstream("resumed_from", checkpoint.get("mlflow_run_id"))
@@ -78,6 +83,10 @@ def train(cfg: TrainConfig, out_dir: Path | None = None, run: StageRun | None = 
     run.set_tags({"hev.training_cycles": ",".join(result.training_data.training_set.names)})
     log_expert_provenance(run, result.training_data.expert_info)
     summary = result.summary
+    if split is not None and cfg.train.held_out_eval:
+        policy = Policy.from_agent(result.agent, str(cfg.agent.name), list(cfg.agent.hidden), result.spec,
+                                   action_meta(cfg.env, result.training_data.pt))
+        summary.update(held_out_scores(cfg, policy, split.held_out))
     if checkpoint is not None:
         summary["resumed_from"] = str(checkpoint.get("mlflow_run_id") or checkpoint["path"])
     if result.stopped_early:

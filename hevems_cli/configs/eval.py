@@ -14,6 +14,7 @@ from hevems_cli.configs.common import (
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.configs.sdp import DriverConfig, SDPGridConfig
 from hevems_cli.configs.simulate import EcmsConfig, RuleControllerConfig
+from hevems_cli.configs.split import SplitConfig
 
 
 @dataclass
@@ -54,6 +55,9 @@ class EvalConfig:
     # controller=sdp` take them (the same schema, the same cached solution)
     driver: DriverConfig = field(default_factory=DriverConfig)
     sdp: SDPGridConfig = field(default_factory=SDPGridConfig)
+    # split=NAME (conf/split/): every held-out trip of the split (not `cycle`), the policies of the
+    # train runs of the same split and fold (docs/study.md)
+    split: SplitConfig | None = None
 
 
     def __post_init__(self) -> None:

@@ -31,6 +31,7 @@ from hevems_cli.configs.common import (
 )
 from hevems_cli.configs.dp import DPGridConfig
 from hevems_cli.configs.sdp import DriverConfig, SDPGridConfig
+from hevems_cli.configs.split import SplitConfig
 from hevems_cli.errors import HevError
 
 FREE = {"resume": "free"}  # field metadata: may differ between a checkpoint and the run resuming it
@@ -368,6 +369,9 @@ class TrainLoopConfig:
     # those ending within +-0.02 of SoC_0 on every training cycle (the last when none did;
     # docs/train.md, "Outputs")
     deploy: Deploy = field(default=Deploy.last, metadata=FREE)
+    # with a `split`: also score the deployed policy on the split's held-out trips (summary keys
+    # held_out.*, what `optimized_metric` of a search reads; docs/train.md, "Hyper-parameter search")
+    held_out_eval: bool = field(default=False, metadata=FREE)
 
     def __post_init__(self) -> None:
         _require(self.episodes >= 1, f"train.episodes must be >= 1, got {self.episodes}")
@@ -394,6 +398,11 @@ class TrainConfig:
     dp: DPGridConfig = field(default_factory=DPGridConfig,
                              metadata={"resume": ("progress", "plots", "cache", "cache_dir")})
     resume: str | None = field(default=None, metadata=FREE)  # a train run id or output dir: continue from its last checkpoint
+    # split=NAME (conf/split/): train on the split's `train` trips (instead of train.cycles); the
+    # trips themselves are what is learned (train.cycles), the node is free
+    split: SplitConfig | None = field(default=None, metadata=FREE)
+    # the summary key a sweeper minimises or maximises (hydra/sweeper=optuna; docs/train.md)
+    optimized_metric: str | None = field(default=None, metadata=FREE)
 
     def __post_init__(self) -> None:
         check_problem_window(self.vehicle, self.problem)

@@ -235,3 +235,26 @@ def resolve_sources(specs: list[str], client, train_experiment: str, agents: lis
 def load(src: PolicySource):
     """The `hevems_cli.agents.Policy` of a source."""
     return load_policy(src.ref)
+
+
+def split_sources(client, train_experiment: str, key: str, agents: list[str] | None = None) -> list[PolicySource]:
+    """The policies trained on the split fold `key` (tag `hev.split`, set by `hev train split=...`):
+    the latest FINISHED run of each (agent, seed), named `AGENT-sSEED`, in agent then seed order."""
+    exp = client.get_experiment_by_name(train_experiment) if client is not None else None
+    if exp is None:
+        return []
+    runs = client.search_runs([exp.experiment_id],
+                              filter_string=f"attributes.status = 'FINISHED' and tags.`hev.split` = '{key}'",
+                              order_by=["attributes.start_time DESC"], max_results=5000)
+    latest: dict[tuple[str, str], object] = {}
+    for run in runs:
+        agent, seed = _agent_of_run(run), run.data.tags.get("hev.seed", run.data.params.get("seed", "0"))
+        if agent is not None and (not agents or agent in agents):
+            latest.setdefault((agent, seed), run)
+    sources = []
+    for (agent, seed), run in sorted(latest.items(), key=lambda kv: (kv[0][0], int(kv[0][1]))):
+        src = _from_run(client, run, run.info.run_id)
+        src.name = f"{agent}-s{seed}"
+        src.info["seed"] = int(seed)
+        sources.append(src)
+    return sources

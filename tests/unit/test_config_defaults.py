@@ -22,17 +22,18 @@ from hevems_cli.configs import STAGES, compose_typed
 from hevems_cli.configs.common import CycleConfig, VehicleConfig
 from hevems_cli.configs.ingest import SourceConfig
 from hevems_cli.configs.simulate import RuleControllerConfig
+from hevems_cli.configs.split import SplitConfig
 from hevems_cli.configs.train import AGENT_SCHEMAS, ExpertConfig
 from hevems_cli.paths import CONF_DIR
 
 # conf/ files with no schema: they are the only source of their values (the reproduce profiles,
-# read by hevems_cli.reproduce.profile; the split lists; Hydra's own settings)
-NO_SCHEMA = ("hydra/", "reproduce.yaml", "reproduce/", "split/")
+# read by hevems_cli.reproduce.profile; Hydra's own settings, of which a study is made)
+NO_SCHEMA = ("hydra/", "reproduce.yaml", "reproduce/", "study/")
 NOT_CONFIG = ("defaults",)  # the defaults list, Hydra's own key in any file
 # the stage a `# @package _global_` file of this folder is applied to
 GLOBAL_STAGE = {"experiment": "train", "ablation": "train", "sensitivity": "train", "controller": "simulate"}
 GROUP_SCHEMA = {"vehicle": VehicleConfig, "cycle": CycleConfig, "expert": ExpertConfig,
-                "controller": RuleControllerConfig, "ingest/source": SourceConfig}
+                "controller": RuleControllerConfig, "ingest/source": SourceConfig, "split": SplitConfig}
 
 
 def _stage_root(stage: str):
