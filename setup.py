@@ -14,7 +14,9 @@ SHIPPED = {"hevems_cli._shipped.conf": "conf", "hevems_cli._shipped.data": "data
 STAGES = {"hevems_pipelines": "pipelines"}
 
 setup(
-    packages=find_packages(include=["hevems_cli", "hevems_cli.*"]) + list(STAGES) + list(SHIPPED),
+    # hydra_plugins.hev_optuna_sweeper: `hydra/sweeper=optuna` (Hydra finds plugins in that namespace)
+    packages=find_packages(include=["hevems_cli", "hevems_cli.*"]) + ["hydra_plugins.hev_optuna_sweeper"]
+    + list(STAGES) + list(SHIPPED),
     package_dir={**STAGES, **SHIPPED},
     package_data={name: ["**/*"] for name in SHIPPED},
     include_package_data=False,
