@@ -27,11 +27,11 @@ from hevems_cli.configs.train import AGENT_SCHEMAS, ExpertConfig
 from hevems_cli.paths import CONF_DIR
 
 # conf/ files with no schema: they are the only source of their values (the reproduce profiles,
-# read by hevems_cli.reproduce.profile; Hydra's own settings, of which a study is made)
-NO_SCHEMA = ("hydra/", "reproduce.yaml", "reproduce/", "study/")
+# read by hevems_cli.reproduce.profile; Hydra's own settings)
+NO_SCHEMA = ("hydra/", "reproduce.yaml", "reproduce/")
 NOT_CONFIG = ("defaults",)  # the defaults list, Hydra's own key in any file
 # the stage a `# @package _global_` file of this folder is applied to
-GLOBAL_STAGE = {"experiment": "train", "ablation": "train", "sensitivity": "train", "controller": "simulate"}
+GLOBAL_STAGE = {"experiment": "train", "study": "eval", "ablation": "train", "sensitivity": "train", "controller": "simulate"}
 GROUP_SCHEMA = {"vehicle": VehicleConfig, "cycle": CycleConfig, "expert": ExpertConfig,
                 "controller": RuleControllerConfig, "ingest/source": SourceConfig, "split": SplitConfig}
 
@@ -108,7 +108,7 @@ def duplicated_defaults() -> list[str]:
         text = (CONF_DIR / rel).read_text(encoding="utf-8")
         mapping = yaml.safe_load(text) or {}
         roots = _roots(rel, text)
-        if "/" not in rel:  # a stage's primary config: Hydra's settings under `hydra`
+        if "/" not in rel or "# @package _global_" in text:  # a stage's or a global file: Hydra's under `hydra`
             mapping = {k: v for k, v in mapping.items() if k != "hydra"}
         problems += [f"conf/{rel}: {key} {what}" for key, what in _findings(mapping, roots, "")]
     return problems
