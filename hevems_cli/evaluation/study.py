@@ -58,10 +58,10 @@ def figure(trips: pd.DataFrame, path):
     fig, axes = plt.subplots(1, len(METRICS), figsize=(4.5 * len(METRICS), 0.5 * len(methods) + 2.2))
     for ax, (key, label, _) in zip(axes, METRICS, strict=True):
         data = [runs.loc[runs["method"] == m, key].astype(float).to_numpy() for m in methods]
-        ax.boxplot(data, vert=False, widths=0.5)
+        ax.boxplot(data, orientation="horizontal", widths=0.5)
         for i, d in enumerate(data, start=1):
             ax.plot(d, [i] * len(d), "o", ms=4, alpha=0.7, color="tab:blue")
-        ax.set_yticks(range(1, len(methods) + 1), methods)
+        ax.set_yticks(range(1, len(methods) + 1), methods if ax is axes[0] else [])
         ax.set_xlabel(f"{label}, median over a fold's held-out trips")
         ax.grid(alpha=0.3)
     axes[0].set_title(f"{runs['fold'].nunique()}-fold study: one point per fold and seed", fontsize=9, loc="left")
