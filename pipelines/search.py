@@ -97,6 +97,10 @@ class OptunaSearch(Sweeper):
         return study, storage, name
 
     def sweep(self, arguments: list[str]) -> Any:
+        try:
+            import optuna  # noqa: F401  (the optional extra)
+        except ImportError as exc:
+            raise HevError('hydra/sweeper=optuna needs optuna: pip install -e ".[search]"') from exc
         metric = self.config.get("optimized_metric")
         if not metric:
             raise HevError("hydra/sweeper=optuna needs optimized_metric=KEY (e.g. held_out.median_cost_total)")
