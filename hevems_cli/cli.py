@@ -273,6 +273,17 @@ def experiment_humanlike(ctx: typer.Context) -> None:
     raise typer.Exit(humanlike_stage.main(list(ctx.args)))
 
 
+@experiment_app.command("fleet", context_settings=HYDRA_ARGS,
+                        help="Every method of `hev eval` (dp, rule, ecms, sdp, the deployed policies) on every trip "
+                             "of a catalog (the shipped one by default): fleet.md/json, fleet.png, the trips where "
+                             "a learned policy loses to the rule or A-ECMS (docs/eval.md). Resumes when re-run. "
+                             "`hev experiment fleet --help` for its options.")
+def experiment_fleet(ctx: typer.Context) -> None:
+    from hevems_pipelines import fleet as fleet_stage  # lazy: see the module docstring
+
+    raise typer.Exit(fleet_stage.main(list(ctx.args)))
+
+
 @app.command("report", context_settings=HYDRA_ARGS, help="Rebuild report.md of an eval run from stored runs.")
 def report(ctx: typer.Context) -> None:
     from hevems_pipelines import report as report_stage  # lazy: see the module docstring

@@ -92,14 +92,20 @@ def over_trips_md(ot: dict) -> list[str]:
         return ["No held-out trip evaluated yet (the eval_multitrip step has not finished)."]
     tol, bound = ot["soc_tol"], ot["cost_bound"]
     ts, tc = 100 * ot["soc_share_target"], 100 * ot["cost_share_target"]
-    lines = [f"Every method on the held-out trips, each seed a run (dp, rule, ecms and sdp are deterministic: "
-             f"one run a trip). Bounds: SoC_N within +-{tol:g} of SoC_0; Eq. 10 cost <= {bound:g} x DP's on the "
-             f"trip; targets (issue 26): the first on >= {ts:.0f} % of the runs, the second on >= {tc:.0f} %. "
-             "Median and worst trip: over the trips, a trip's figure being the mean over its runs.", "",
-             f"| method | trips | runs | SoC within +-{tol:g} | cost <= {bound:g}x DP | both | targets met | "
+    return [f"Every method on the held-out trips, each seed a run (dp, rule, ecms and sdp are deterministic: "
+            f"one run a trip). Bounds: SoC_N within +-{tol:g} of SoC_0; Eq. 10 cost <= {bound:g} x DP's on the "
+            f"trip; targets (issue 26): the first on >= {ts:.0f} % of the runs, the second on >= {tc:.0f} %. "
+            "Median and worst trip: over the trips, a trip's figure being the mean over its runs.", "",
+            *over_trips_table(ot["methods"], tol, bound)]
+
+
+def over_trips_table(methods: dict, tol: float, bound: float) -> list[str]:
+    """The table of `judge_over_trips` results (method -> figures), one row a method (also the fleet
+    table's, `hevems_cli.evaluation.fleet`)."""
+    lines = [f"| method | trips | runs | SoC within +-{tol:g} | cost <= {bound:g}x DP | both | targets met | "
              "% of DP median | worst trip | cost / DP median | worst trip |",
              "|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|"]
-    for name, m in ot["methods"].items():
+    for name, m in methods.items():
         def share(k, m=m):
             return f"{m[k + '_within']}/{m['runs']} ({100 * m[k + '_share']:.0f} %)"
         lines.append(f"| {name} | {m['trips']} | {m['runs']} | {share('soc')} | {share('cost')} | {share('both')} | "
