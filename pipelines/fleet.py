@@ -69,9 +69,9 @@ def select_trips(catalog, max_trips: int = 0, only: str = "") -> list[dict]:
 
 def _policies(overrides: list[str], first_trip: str, catalog: str) -> tuple[list[str], list[str]]:
     """(the overrides with `eval.runs=[...]` resolved once, the policy refs); a config error exits 2."""
+    from hevems_cli.configs import register_configs
     from hevems_cli.evaluation import sources as eval_sources
     from hevems_cli.tracking import client, tracking_uri
-    from hevems_cli.configs import register_configs
     from hevems_pipelines.runner import validate_overrides
 
     register_configs()
@@ -199,12 +199,8 @@ def write_outputs(step, trips, catalog_rows, out: Path, command: str, wall_s: fl
     return doc
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    a = _parse(argv)
-    command = " ".join(["hev experiment fleet", *argv])
+def _run(a, command: str, log) -> int:
     out = Path(a.out)
-    log = Log(out / "fleet.log")
     try:
         from hevems_cli.paths import resolve_input
 
@@ -225,6 +221,16 @@ def main(argv: list[str] | None = None) -> int:
     wall = run_sweep(step, trips, out, log, a.launcher)
     doc = write_outputs(step, trips, catalog_rows, out, command, wall, log)
     return 1 if doc["failed"] and not doc["per_trip"] else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    a = _parse(argv)
+    log = Log(Path(a.out) / "fleet.log")
+    try:
+        return _run(a, " ".join(["hev experiment fleet", *argv]), log)
+    finally:
+        log.close()
 
 
 if __name__ == "__main__":

@@ -15,10 +15,10 @@ def _panel(ax, names: list[str], values: list[list[float]], col: dict[str, str])
     rng = np.random.default_rng(0)  # the points' vertical jitter only
     keep = [i for i, v in enumerate(values) if v]
     if keep:
-        ax.boxplot([values[i] for i in keep], positions=keep, vert=False, widths=0.6, showfliers=False,
+        ax.boxplot([values[i] for i in keep], positions=keep, orientation="horizontal", widths=0.6, showfliers=False,
                    medianprops={"color": "k"})
     for i, v in enumerate(values):
-        ax.scatter(v, i + rng.uniform(-0.18, 0.18, len(v)), s=9, alpha=0.55, color=col[names[i]],
+        ax.scatter(v, i + rng.uniform(-0.18, 0.18, len(v)), s=16, alpha=0.6, color=col[names[i]],
                    edgecolors="none", zorder=3)
     ax.set_yticks(range(len(names)), names)
     ax.invert_yaxis()
