@@ -172,7 +172,8 @@ def collect(step: rplan.Step, trips: list[dict]) -> tuple[dict, dict, dict, floa
         per_trip[trip] = fl.trip_rows(trip, summ, aliases)
         soc0 = summ.get("soc_initial", soc0)
         costs[trip] = {"steps": summ.get("steps", steps_of.get(trip, 0)), "wall_s": summ.get("wall_s"),
-                       "dp_solve_s": summ.get("dp_solve_s"), "curve_s": summ.get("curve_s")}
+                       "dp_solve_s": summ.get("dp_solve_s"), "curve_s": summ.get("curve_s"),
+                       "method_s": fl.decision_seconds(summ)}
     return per_trip, costs, failed, soc0
 
 

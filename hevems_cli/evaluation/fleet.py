@@ -98,6 +98,14 @@ def loss_counts(per_trip: dict[str, dict[str, dict]], rows: list[dict], rivals=R
     return out
 
 
+def decision_seconds(summary: dict) -> dict[str, float]:
+    """Method -> seconds its decisions took on the trip (mean `decision_us` x steps; causal methods
+    only: DP has none)."""
+    n = int(summary.get("steps") or 0)
+    return {k: float(m["decision_us"]) * n / 1e6 for k, m in summary.get("methods", {}).items()
+            if finite_or_none(m.get("decision_us")) is not None}
+
+
 def cost(trips: dict[str, dict], catalog_steps: int, catalog_trips: int) -> dict:
     """What the evaluated trips cost (`trips`: id -> {steps, wall_s, dp_solve_s, curve_s}), per
     trip and per 1000 steps, and the same rate times the catalog's steps (an extrapolation)."""
@@ -110,6 +118,9 @@ def cost(trips: dict[str, dict], catalog_steps: int, catalog_trips: int) -> dict
         for k, v in tot.items():
             out[f"{k}_per_1000_steps"] = 1000.0 * v / steps
             out[f"{k}_catalog_estimate"] = v * catalog_steps / steps
+    methods = list(dict.fromkeys(n for t in done for n in t.get("method_s") or {}))
+    out["method_s_per_1000_steps"] = {n: 1000.0 * sum((t.get("method_s") or {}).get(n, 0.0) for t in done) / steps
+                                      for n in methods} if steps else {}
     return out
 
 
@@ -154,6 +165,10 @@ def _cost_lines(c: dict) -> list[str]:
              f"summed over trips) {c['wall_s_total']:.0f} s, of which DP's solve {c['dp_solve_s_total']:.0f} s and "
              f"its fuel-final-SoC curve {c['curve_s_total']:.0f} s; per 1000 steps {c['wall_s_per_1000_steps']:.1f} s "
              f"(DP {c['dp_solve_s_per_1000_steps']:.1f} s, curve {c['curve_s_per_1000_steps']:.1f} s)."]
+    per = c.get("method_s_per_1000_steps") or {}
+    if per:
+        lines.append("Decisions of each causal method per 1000 steps (mean decision time x steps, inside the "
+                     "stage time): " + ", ".join(f"{n} {v:.1f} s" for n, v in per.items()) + ".")
     if c["catalog_steps"] > c["steps"]:
         lines.append(f"Extrapolated at that rate to the catalog's {c['catalog_trips']} trips ({c['catalog_steps']} "
                      f"steps): {c['wall_s_catalog_estimate'] / 60:.0f} min of stage time (an estimate, not measured).")

@@ -71,8 +71,13 @@ def test_losses_to_rule_and_ecms(per_trip):
 
 
 def test_cost_and_its_extrapolation():
-    c = fl.cost({"a": {"steps": 100, "wall_s": 10.0, "dp_solve_s": 4.0, "curve_s": 2.0},
-                 "b": {"steps": 300, "wall_s": 20.0, "dp_solve_s": 8.0, "curve_s": 6.0}}, 1000, 10)
+    rule_a = fl.decision_seconds({"steps": 100, "methods": {"dp": {"decision_us": None},
+                                                            "rule": {"decision_us": 20000.0}}})
+    assert rule_a == {"rule": pytest.approx(2.0)}  # 20 ms x 100 steps; DP has no decisions
+    c = fl.cost({"a": {"steps": 100, "wall_s": 10.0, "dp_solve_s": 4.0, "curve_s": 2.0, "method_s": rule_a},
+                 "b": {"steps": 300, "wall_s": 20.0, "dp_solve_s": 8.0, "curve_s": 6.0, "method_s": {"rule": 1.0}}},
+                1000, 10)
+    assert c["method_s_per_1000_steps"] == {"rule": pytest.approx(7.5)}  # 3 s over 400 steps
     # 30 s over 400 steps: 75 s per 1000 steps, 75 s for the catalog's 1000; DP 12 s -> 30 s
     assert (c["trips"], c["steps"], c["wall_s_total"]) == (2, 400, 30.0)
     assert c["wall_s_per_1000_steps"] == pytest.approx(75.0) and c["wall_s_catalog_estimate"] == pytest.approx(75.0)
