@@ -65,20 +65,28 @@ def fleet_table(per_trip: dict[str, dict[str, dict]]) -> dict[str, dict]:
     return out
 
 
+def _beaten_by(r: dict, rows: dict, key: str, rivals, lower_is_better: bool) -> list[str]:
+    out = []
+    for b in rivals:
+        if b in rows and None not in (r[key], rows[b][key]):
+            if (r[key] > rows[b][key]) if lower_is_better else (r[key] < rows[b][key]):
+                out.append(b)
+    return out
+
+
 def losses(per_trip: dict[str, dict[str, dict]], rivals=RIVALS) -> list[dict]:
-    """One row per (trip, learned policy) whose % of DP is below a rival's on that trip: the
-    figures of both, which rivals it loses to by % of DP, and by the Eq. 10 cost ratio."""
+    """One row per (trip, learned policy) that does worse than a rival on that trip: `loses_to` the
+    rivals with a higher % of DP, `loses_by_cost_to` those with a lower Eq. 10 cost ratio (either
+    makes a row), the figures of both."""
     out = []
     for trip, rows in per_trip.items():
         for name, r in rows.items():
-            if r["kind"] != "policy" or r["pct_of_dp"] is None:
+            if r["kind"] != "policy":
                 continue
-            beaten = [b for b in rivals if b in rows and rows[b]["pct_of_dp"] is not None
-                      and r["pct_of_dp"] < rows[b]["pct_of_dp"]]
-            if not beaten:
+            beaten = _beaten_by(r, rows, "pct_of_dp", rivals, lower_is_better=False)
+            by_cost = _beaten_by(r, rows, "cost_ratio", rivals, lower_is_better=True)
+            if not beaten and not by_cost:
                 continue
-            by_cost = [b for b in rivals if b in rows and None not in (r["cost_ratio"], rows[b]["cost_ratio"])
-                       and r["cost_ratio"] > rows[b]["cost_ratio"]]
             out.append({"trip": trip, "method": name, "pct_of_dp": r["pct_of_dp"], "soc_final": r["soc_final"],
                         "cost_ratio": r["cost_ratio"], "loses_to": beaten, "loses_by_cost_to": by_cost,
                         "seen": r["seen"],
@@ -88,13 +96,16 @@ def losses(per_trip: dict[str, dict[str, dict]], rivals=RIVALS) -> list[dict]:
 
 
 def loss_counts(per_trip: dict[str, dict[str, dict]], rows: list[dict], rivals=RIVALS) -> dict[str, dict]:
-    """Learned policy -> trips it ran on and how many it loses to each rival (by % of DP)."""
+    """Learned policy -> trips it ran on, how many it loses to each rival by % of DP (`RIVAL`, `any`)
+    and by Eq. 10 cost (`RIVAL_cost`, `any_cost`)."""
     out = {}
     for name in dict.fromkeys(n for r in per_trip.values() for n, m in r.items() if m["kind"] == "policy"):
         mine = [r for r in rows if r["method"] == name]
         out[name] = {"trips": sum(name in r for r in per_trip.values()),
                      **{b: sum(b in r["loses_to"] for r in mine) for b in rivals},
-                     "any": len(mine)}
+                     "any": sum(bool(r["loses_to"]) for r in mine),
+                     **{f"{b}_cost": sum(b in r["loses_by_cost_to"] for r in mine) for b in rivals},
+                     "any_cost": sum(bool(r["loses_by_cost_to"]) for r in mine)}
     return out
 
 
@@ -142,8 +153,11 @@ def _loss_lines(per_trip: dict, rows: list[dict], rivals=RIVALS) -> list[str]:
     counts = loss_counts(per_trip, rows, rivals)
     if not counts:
         return ["No learned policy was evaluated (baselines only)."]
-    lines = [f"- {n}: below {' / '.join(f'{b} on {c[b]}' for b in rivals)} of {c['trips']} trips "
-             f"(either: {c['any']})." for n, c in counts.items()]
+    def against(c: dict, suffix: str) -> str:
+        return " / ".join(f"{b} on {c[b + suffix]}" for b in rivals)
+
+    lines = [f"- {n}, of {c['trips']} trips: lower % of DP than {against(c, '')} (either: {c['any']}); "
+             f"higher Eq. 10 cost than {against(c, '_cost')} (either: {c['any_cost']})." for n, c in counts.items()]
     if not rows:
         return lines
     head = " | ".join(f"{b} % of DP" for b in rivals) + " | " + " | ".join(f"{b} cost / DP" for b in rivals)
@@ -153,7 +167,7 @@ def _loss_lines(per_trip: dict, rows: list[dict], rivals=RIVALS) -> list[str]:
         figs = " | ".join(_f(r.get(f"{b}_pct_of_dp"), "{:.2f}") for b in rivals) + " | " + \
             " | ".join(_f(r.get(f"{b}_cost_ratio"), "{:.3f}") for b in rivals)
         lines.append(f"| {r['trip']} | {r['method']} | {r['pct_of_dp']:.2f} | {figs} | {_f(r['cost_ratio'], '{:.3f}')} | "
-                     f"{', '.join(r['loses_to'])} | {', '.join(r['loses_by_cost_to']) or '-'} | "
+                     f"{', '.join(r['loses_to']) or '-'} | {', '.join(r['loses_by_cost_to']) or '-'} | "
                      f"{'yes' if r['seen'] else ''} |")
     return lines
 
@@ -188,7 +202,9 @@ def fleet_markdown(doc: dict) -> str:
              "within the cost bound).", "", "## Summary per method", "",
              *over_trips_table(table, tol, bound), "", *_soc_lines(table), "",
              "## Where a learned policy loses to the rule or to A-ECMS", "",
-             "By % of DP on the trip (the cost columns: Eq. 10 cost over DP's, which needs no SoC correction).", "",
+             "A row for each trip where a learned policy has a lower % of DP (the seed's fuel-economy measure, "
+             "SoC-corrected) or a higher Eq. 10 cost (fuel plus the SoC-deviation penalty along the trip, the "
+             "objective DP and the agents minimise; no correction needed) than the rule or A-ECMS.", "",
              *_loss_lines(per_trip, doc["losses"]), "", "## Cost", "", *_cost_lines(doc["cost"]), ""]
     if doc["failed"]:
         lines += ["## Trips that failed", "", *[f"- {t}: {why}" for t, why in doc["failed"].items()], ""]
