@@ -6,7 +6,7 @@ final SoC, SoC_N - SoC_0 and the Eq. 10 cost over DP's on the trip. Over the tri
 worst % of DP, shares within +-0.02 of SoC_0 and at cost <= 1.05 x DP, median and worst cost ratio),
 plus the final SoC's median and range and how many of the trips the method was trained on
 (`seen`: sdp's driver model, a policy's training cycles). `losses`: the trips where a learned policy
-(kind "policy") has a lower % of DP than the rule or A-ECMS. `cost`: what the run cost, per trip and
+(kind "policy") has a lower % of DP, or a higher Eq. 10 cost, than the rule or A-ECMS. `cost`: what the run cost, per trip and
 per 1000 steps, and that rate extrapolated to the whole catalog. Markdown in `fleet_markdown`.
 """
 
