@@ -23,6 +23,11 @@ same jobs with the same config node (`hydra.launcher.ray.init` / `.remote`), and
 A job's stage ends an interrupt with `sys.exit`; in a Ray worker that is a return (`_ExitReturns`),
 so the worker neither dies with a traceback nor starts a further job of the sweep (the runner's
 `_stopping_job_process`).
+
+On a cluster of `ray start` nodes a job runs in the launcher's working directory with its
+`MLFLOW_*`/`HEV_*` variables and tags its run with its Ray node (`ray_jobs.as_launcher`); a job
+whose worker dies (Ray does not re-run it: `max_retries: 0` in conf/hydra/launcher/ray_cluster.yaml)
+is FAILED, its run FAILED, and the other jobs go on (`ray_jobs.record_lost_job`): the sweep exits 1.
 """
 
 from __future__ import annotations
@@ -37,13 +42,14 @@ from typing import Any
 
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.singleton import Singleton
-from hydra.core.utils import JobReturn, configure_log, filter_overrides, run_job, setup_globals
+from hydra.core.utils import JobReturn, JobStatus, configure_log, filter_overrides, run_job, setup_globals
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from hevems_cli.errors import StageInterrupted
 from hevems_cli.tracking import liveness
 from hevems_cli.tracking.sweep import JOB_STATUS
+from hevems_pipelines import ray_jobs
 from hevems_pipelines.runner import CHILD_GRACE_S
 
 log = logging.getLogger(__name__)
@@ -77,15 +83,18 @@ class _ExitReturns:
             return None
 
 
-def _run_job(hydra_context, sweep_config, task_function, singleton_state) -> JobReturn:
+def _run_job(hydra_context, sweep_config, task_function, singleton_state, launcher_side) -> JobReturn:
     """One job in a Ray worker (the plugin's `_run_job`), with Python's Ctrl-C handler back: the
-    worker inherited SIGINT ignored (`_ray_session`), and `ray.cancel` calls the SIGINT handler."""
+    worker inherited SIGINT ignored (`_ray_session`), and `ray.cancel` calls the SIGINT handler;
+    in the launcher's working directory and environment, its run tagged with its node (`ray_jobs`)."""
     signal.signal(signal.SIGINT, signal.default_int_handler)
     setup_globals()
     Singleton.set_state(singleton_state)
+    ray_jobs.tag_node(sweep_config)
     HydraConfig.instance().set_config(sweep_config)
-    return run_job(hydra_context=hydra_context, task_function=task_function, config=sweep_config,
-                   job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
+    with ray_jobs.as_launcher(launcher_side):
+        return run_job(hydra_context=hydra_context, task_function=task_function, config=sweep_config,
+                       job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
 
 
 @contextmanager
@@ -172,19 +181,38 @@ def launch(launcher, job_overrides, initial_job_idx: int) -> list[JobReturn]:
     remote = OmegaConf.to_container(launcher.ray_cfg.remote, resolve=True)
     with _ray_session(init) as stop:
         job = ray.remote(**remote)(_run_job) if remote else ray.remote(_run_job)
-        refs = [_submit(launcher, job, overrides, initial_job_idx + i) for i, overrides in enumerate(job_overrides)]
+        side = ray_jobs.launcher_side()
+        jobs = [_submit(launcher, job, overrides, initial_job_idx + i, side) for i, overrides in enumerate(job_overrides)]
+        refs = [ref for ref, _cfg in jobs]
         _wait_or_stop(ray, refs, stop, sweep_dir)
-        return ray.get(refs)
+        return [_result(ray, launcher, ref, cfg, sweep_dir) for ref, cfg in jobs]
 
 
-def _submit(launcher, job, overrides, idx: int):
+def _submit(launcher, job, overrides, idx: int, side: dict):
     log.info("\t#%d : %s", idx, " ".join(filter_overrides(overrides)))
     sweep_config = launcher.hydra_context.config_loader.load_sweep_config(launcher.config, list(overrides))
     with open_dict(sweep_config):
         sweep_config.hydra.job.id = f"job_id_for_{idx}"
         sweep_config.hydra.job.num = idx
-    return job.remote(hydra_context=launcher.hydra_context, sweep_config=sweep_config,
-                      task_function=_ExitReturns(launcher.task_function), singleton_state=Singleton.get_state())
+    ref = job.remote(hydra_context=launcher.hydra_context, sweep_config=sweep_config,
+                     task_function=_ExitReturns(launcher.task_function), singleton_state=Singleton.get_state(),
+                     launcher_side=side)
+    return ref, sweep_config
+
+
+def _result(ray, launcher, ref, sweep_config, sweep_dir: Path) -> JobReturn:
+    """The job's return; for a job Ray lost (its worker or node died: `ray.get` raises), its
+    status and run FAILED and a return of a job that failed, as `StageTask` gives (the sweep
+    goes on, and `SweepOutcome` counts it)."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayError as exc:
+        out_dir = ray_jobs.job_dir(sweep_config)
+        ray_jobs.record_lost_job(str(launcher.config.hydra.job.name), launcher.config.get("tracking"),
+                                 int(sweep_config.hydra.job.num), sweep_dir.resolve(), out_dir, exc)
+        return JobReturn(overrides=list(sweep_config.hydra.overrides.task), cfg=sweep_config, working_dir=str(out_dir),
+                         task_name=str(launcher.config.hydra.job.name), status=JobStatus.COMPLETED,
+                         _return_value=None)
 
 
 class RayStop(Callback):

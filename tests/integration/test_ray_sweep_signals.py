@@ -9,7 +9,6 @@ Skipped where Ray or hydra-ray-launcher is not installed (the `cluster` extra; C
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import subprocess
@@ -23,39 +22,14 @@ from hevems_cli import tracking
 from hevems_cli.agents.safe_load import load_torch
 from hevems_cli.bench import short_cycle_csv
 from hevems_cli.tracking import liveness
+from tests.ray_helpers import needs_ray, ray_processes, training_runs
 
-pytestmark = pytest.mark.skipif(
-    importlib.util.find_spec("ray") is None or importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
-    reason="ray / hydra-ray-launcher not installed (the `cluster` extra: pip install -e '.[cluster]')")
+pytestmark = needs_ray
 EXIT_WITHIN_S = 10.0  # the issue's target, fixed before the run
 # a local Ray of 2 CPUs, no dashboard, a small object store (the jobs pass only their configs)
 LOCAL_RAY = ["hydra/launcher=ray_cluster", "hydra.launcher.ray.init.address=null", "+hydra.launcher.ray.init.num_cpus=2",
              "+hydra.launcher.ray.init.include_dashboard=false",
              "+hydra.launcher.ray.init.object_store_memory=78643200"]
-
-
-def _training_runs(mc, exp_name: str) -> int:
-    """Runs that have logged a metric (their training loop is past its first round)."""
-    exp = mc.get_experiment_by_name(exp_name)
-    if exp is None:
-        return 0
-    return sum(1 for r in mc.search_runs([exp.experiment_id]) if r.data.metrics)
-
-
-def _ray_processes(root: int) -> dict[int, str]:
-    """pid -> name of the processes below the sweep's (its local Ray: gcs_server, raylet, workers),
-    read from `ps` (not the launcher's own /proc walk, which this checks)."""
-    rows = subprocess.run(["ps", "-e", "-o", "pid=,ppid=,comm="], capture_output=True, text=True, check=True).stdout
-    procs = [(int(pid), int(ppid), name) for pid, ppid, name in (r.split(None, 2) for r in rows.splitlines() if r.strip())]
-    found: dict[int, str] = {}
-    todo = [root]
-    while todo:
-        parent = todo.pop()
-        for pid, ppid, name in procs:
-            if ppid == parent and pid not in found:
-                found[pid] = name
-                todo.append(pid)
-    return found
 
 
 def _interrupt_mid_run(workdir: Path, common: list[str], sig: int):
@@ -67,11 +41,11 @@ def _interrupt_mid_run(workdir: Path, common: list[str], sig: int):
     mc = tracking.client()
     try:
         deadline = time.monotonic() + 600  # a loaded machine: Ray itself took minutes to start
-        while _training_runs(mc, "hev-train") < 2 and time.monotonic() < deadline:
+        while len(training_runs(mc, "hev-train")) < 2 and time.monotonic() < deadline:
             assert proc.poll() is None, proc.communicate()
             time.sleep(1.0)
         assert not list((workdir / "sweep").glob("*/checkpoints/last.pt"))
-        ray_pids = _ray_processes(proc.pid)
+        ray_pids = ray_processes(proc.pid)
         t_signal = time.time()
         os.killpg(proc.pid, sig) if sig == signal.SIGINT else proc.send_signal(sig)  # Ctrl-C: the whole group
         _out, err = proc.communicate(timeout=120)
