@@ -21,7 +21,8 @@ MLflow store named only in the launcher's MLFLOW_TRACKING_URI. Checked:
   stops every Ray process of the machine, another session's too.
 
 Skipped where Ray or hydra-ray-launcher is not installed (the `cluster` extra): CI's clean venv has
-neither, and the test takes minutes (~N min on 2 loaded cores). Run it by hand, with the `cluster`
+neither, and the test takes minutes (11 min on 2 cores at a load average of 8 to 15, numba's kernels
+compiled in the workers' first run). Run it by hand, with the `cluster`
 extra installed, after any change to pipelines/ray_launcher.py, pipelines/ray_jobs.py,
 conf/hydra/launcher/ray_cluster.yaml, the sweep callbacks (hevems_cli/tracking/sweep.py) or the
 stage runner, and at each upgrade of ray or hydra-ray-launcher:
@@ -63,7 +64,7 @@ class Node:
     """One `ray start --block` process (its own session, temp dir and ports) and its stdout file."""
 
     def __init__(self, name: str, root: Path, cwd: Path, head: str | None, port: int):
-        self.name, self.log, self.temp_dir = name, root / f"{name}.log", root / name
+        self.name, self.log, self.temp_dir, self.cwd = name, root / f"{name}.log", root / name, cwd
         env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "HEV_"))}
         cmd = [str(RAY), "start", "--block", "--num-cpus=1", f"--object-store-memory={OBJECT_STORE_B}",
                "--disable-usage-stats", "--node-ip-address=127.0.0.1", f"--temp-dir={self.temp_dir}",
@@ -182,8 +183,11 @@ def _train_and_kill(workdir: Path, address: str, nodes: list[Node]):
                 if episodes == "100000" and episodes in seen:  # a worker of this test's nodes: ours to kill
                     killed = pid
             time.sleep(1.0)
+        job_cwd = os.readlink(f"/proc/{killed}/cwd")  # the job runs in the launcher's folder, not its worker's
         os.kill(killed, signal.SIGKILL)
         out, err = proc.communicate(timeout=600)
+        print(f"the killed job's working directory: {job_cwd}; its node's worker folder: {nodes[0].cwd}")
+        assert Path(job_cwd) == workdir.resolve()
     finally:
         if proc.poll() is None:
             proc.kill()
