@@ -1,7 +1,8 @@
 """`python -m hevems_dev.docs`: the generated blocks of README.md, BENCHMARKS.md and docs/*.md.
 
 The last test is `make docs-check`: it re-runs every fast block (DP, simulate, ingest, CLI errors)
-and the config defaults stated in prose, and fails where the docs no longer match a fresh run.
+and the config defaults stated in prose, and fails where the docs no longer match a fresh run (its
+stages in this process, the CLI error examples as processes).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -98,8 +100,27 @@ def test_every_block_is_registered_once_and_has_its_markers():
 
 # ---- make docs-check ----------------------------------------------------------------------------------
 
+def _stages_in_this_process(monkeypatch) -> None:
+    """`Runs.hev`'s `hev` commands run in this process (tests/inprocess.py), except the README's
+    error examples, whose block quotes what a whole process prints; other commands (git) as before."""
+    from hevems_dev.docs import runs as runs_module
+    from hevems_dev.docs.producers import ERROR_EXAMPLES
+    from tests.inprocess import run_hev
+
+    def run(cmd, cwd=None, env=None, **kwargs):
+        exe = runs_module.hev_executable()
+        args = tuple(cmd[len(exe):])
+        if list(cmd[:len(exe)]) != exe or args in ERROR_EXAMPLES:
+            return subprocess.run(cmd, cwd=cwd, env=env, **kwargs)
+        return run_hev(*args, cwd=cwd, env=env)
+
+    monkeypatch.setattr(runs_module, "subprocess",
+                        types.SimpleNamespace(run=run, TimeoutExpired=subprocess.TimeoutExpired))
+
+
 @pytest.mark.slow
-def test_docs_check_fast_blocks_match_a_fresh_run():
+def test_docs_check_fast_blocks_match_a_fresh_run(monkeypatch):
+    _stages_in_this_process(monkeypatch)
     problems = driver.run(driver.Options(root=REPO, check=True), log=lambda _line: None)
     assert problems == []
 

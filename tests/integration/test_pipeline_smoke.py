@@ -1,14 +1,12 @@
 """CI smoke test: the demo's pipeline (ingest -> dp -> train x3 -> eval, each a `hev` subprocess) on
-short cycles with a tiny budget, then `hev export` and `hev report`; checks that every artefact
-exists, parses and hangs together. Not a quality check: two training episodes learn nothing."""
+short cycles with a tiny budget, then `hev export` and `hev report` (in this process); checks that
+every artefact exists, parses and hangs together. Not a quality check: two training episodes learn
+nothing."""
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
-import subprocess
-import sys
 
 import pandas as pd
 import pytest
@@ -16,6 +14,7 @@ import pytest
 from hevems_cli import tracking
 from hevems_cli.paths import CONF_DIR, DATA_DIR
 from hevems_pipelines.demo import AGENTS, DemoPlan, run_demo
+from tests.inprocess import run_hev
 
 COARSE = ["soc_step=0.002", "pe_step_w=1000"]
 
@@ -74,17 +73,15 @@ def test_whole_pipeline_on_short_cycles(workdir):
     for agent in AGENTS:
         assert run.data.tags[f"upstream.train.{agent}"] == res["train_runs"][agent]
 
-    # real-time export of a trained actor, by run id, as a user types it
-    hev = [str(shutil.which("hev") or sys.executable), *([] if shutil.which("hev") else ["-m", "hevems_cli.cli"])]
+    # real-time export of a trained actor, by run id, as a user types it (in this process,
+    # tests/inprocess.py: the demo's stages above are the subprocesses under test)
     rid = res["train_runs"]["ddpg_expert"]
-    ex = subprocess.run([*hev, "export", rid, "--out", str(workdir / "exp")], capture_output=True, text=True,
-                        cwd=workdir, env=env, timeout=300)
+    ex = run_hev("export", rid, "--out", str(workdir / "exp"), cwd=workdir, env=env)
     assert ex.returncode == 0, ex.stderr
     manifest = json.loads((workdir / "exp" / "export.json").read_text())
     # the default agents choose the equivalence action (env.action=equivalence): that is the graph's output
     assert manifest["output"]["name"] == "equivalence_action" and "torchscript" in manifest["files"]
     # `hev report run_id=...` rebuilds the same report from the store
-    rep = subprocess.run([*hev, "report", f"run_id={s['mlflow_run_id']}", f"out={workdir / 'rep'}"],
-                         capture_output=True, text=True, cwd=workdir, env=env, timeout=300)
+    rep = run_hev("report", f"run_id={s['mlflow_run_id']}", f"out={workdir / 'rep'}", cwd=workdir, env=env)
     assert rep.returncode == 0, rep.stderr
     assert (workdir / "rep" / "report.md").read_text() == report

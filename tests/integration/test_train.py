@@ -36,6 +36,7 @@ from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
 from hevems_pipelines.runner import interruptible
 from hevems_pipelines.train import train
+from tests.inprocess import run_hev
 
 runner = CliRunner()
 
@@ -364,11 +365,14 @@ def test_two_job_multirun_gives_a_parent_and_two_finished_children(workdir, laun
     from mlflow.tracking import MlflowClient
 
     env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{workdir / 'mlflow.db'}", "HEV_NO_PROGRESS": "1"}
-    args = [sys.executable, "-m", "hevems_cli.cli", "train", "-m", "agent=ddpg,dql", "experiment=smoke",
-            *short_cycle(workdir), "train.plots=false", f"hydra/launcher={launcher}", f"hydra.sweep.dir={workdir}/sweep"]
-    if launcher == "joblib":
+    args = ["train", "-m", "agent=ddpg,dql", "experiment=smoke", *short_cycle(workdir), "train.plots=false",
+            f"hydra/launcher={launcher}", f"hydra.sweep.dir={workdir}/sweep"]
+    if launcher == "joblib":  # its jobs run in worker processes: the sweep is a process of its own too
         args.append("hydra.launcher.n_jobs=2")
-    res = subprocess.run(args, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
+        res = subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], cwd=workdir, env=env,
+                             capture_output=True, text=True, timeout=600)
+    else:  # basic runs the jobs in the sweep's own process: here (tests/inprocess.py)
+        res = run_hev(*args, cwd=workdir, env=env)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "2 of 2 jobs finished" in res.stdout, res.stdout[-2000:]
     client = MlflowClient(tracking_uri=env["MLFLOW_TRACKING_URI"])
