@@ -1,8 +1,6 @@
 """Start-up of a short stage: background tracking (tracking.mode) records the same run as sync
 tracking, after the stage has returned, and loses nothing when its recorder dies; the DP
-progress bar honours HEV_NO_PROGRESS. The stages run as processes (their start-up, their recorders);
-`hev runs` runs in this process (tests/inprocess.py): what it reads and repairs is under test, not
-its own process."""
+progress bar honours HEV_NO_PROGRESS."""
 
 from __future__ import annotations
 
@@ -23,7 +21,6 @@ from hevems_cli.cli import app
 from hevems_cli.errors import HevError
 from hevems_cli.tracking import journal as tracking_journal
 from hevems_pipelines import hydra_internals
-from tests.inprocess import run_hev
 
 # background tracking: a recorder and the next `hev` command may meet a store that does not exist yet
 # (tests/conftest.py `workdir`: new_store leaves the store to the stages)
@@ -97,7 +94,7 @@ def test_a_recorder_killed_at_once_loses_nothing(workdir):
             os.kill(json.loads(pointer.read_text())["recorder_pid"], signal.SIGKILL)
         except ProcessLookupError:
             pass
-    res = run_hev("runs", "--repair", cwd=workdir)
+    res = _hev(workdir, "runs", "--repair")
     assert res.returncode == 0, res.stderr
     mc = tracking.client()
     runs = _runs_of(mc, out)
@@ -114,18 +111,16 @@ def test_a_journal_left_halfway_is_recorded_once_by_repair(workdir, monkeypatch)
     res = CliRunner().invoke(app, ["dp", *_cycle(workdir), *COARSE, f"hydra.run.dir={workdir / 'bg'}"])
     assert res.exit_code == 0, res.output
     out, journal = workdir / "bg", workdir / "bg" / tracking.JOURNAL
-    listed = run_hev("runs", cwd=workdir)
+    listed = _hev(workdir, "runs")
     assert "1 journal(s) not in MLflow yet" in listed.stdout and "recorder none" in listed.stdout
     # a recorder that died after opening the run: the run exists, RUNNING, half logged
-    log_metric_rows = tracking_journal._log_metric_rows
     monkeypatch.setattr(tracking_journal, "_log_metric_rows", lambda sr, rows: (_ for _ in ()).throw(RuntimeError("killed")))
     with pytest.raises(HevError):
         tracking.record_journal(journal)
-    monkeypatch.setattr(tracking_journal, "_log_metric_rows", log_metric_rows)  # the repair below runs in this process
     partial = tracking.read_journal(journal)["partial_run_id"]
     mc = tracking.client()
     assert mc.get_run(partial).info.status == "RUNNING"
-    res = run_hev("runs", "--repair", cwd=workdir)
+    res = _hev(workdir, "runs", "--repair")
     assert res.returncode == 0, res.stderr
     runs = _runs_of(mc, out)
     assert len(runs) == 1 and runs[0].info.status == "FINISHED" and runs[0].info.run_id != partial
@@ -133,7 +128,7 @@ def test_a_journal_left_halfway_is_recorded_once_by_repair(workdir, monkeypatch)
     summary = json.loads((out / "summary.json").read_text())
     assert runs[0].data.metrics["fuel_g"] == pytest.approx(summary["fuel_g"])
     assert summary["mlflow_run_id"] == runs[0].info.run_id
-    assert "not in MLflow yet" not in run_hev("runs", cwd=workdir).stdout
+    assert "not in MLflow yet" not in _hev(workdir, "runs").stdout
 
 
 def test_a_failed_background_stage_is_recorded_failed(workdir):
@@ -200,7 +195,7 @@ def test_figures_a_dead_recorder_left_are_drawn_by_repair(workdir, monkeypatch):
     out = workdir / "bg"
     assert not (out / "soc.png").exists() and not (out / "power_split.png").exists()
     assert "soc.png, power_split.png" in json.loads((out / "summary.json").read_text())["figures_pending"]
-    res = run_hev("runs", "--repair", cwd=workdir)
+    res = _hev(workdir, "runs", "--repair")
     assert res.returncode == 0, res.stderr
     (run,) = _runs_of(tracking.client(), out)
     assert FIGURES <= _artifacts(tracking.client(), run.info.run_id)

@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[2]
 # what the build reads (pyproject.toml, setup.py, MANIFEST.in), and the lab (hevems_dev/) beside it as
 # in the checkout, so that only the package lists keep it out of the wheel; everything else stays behind
 SOURCES = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "LICENSE", "hevems_cli", "pipelines", "conf", "data",
-           "hevems_dev")
+           "hevems_dev", "hydra_plugins")
 BUILD_LITTER = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc", "*.egg-info")
 SHIPPED_PREFIX = "hevems_cli/_shipped/"
 
@@ -105,8 +105,11 @@ def test_wheel_carries_conf_and_data(wheel):
     assert "hevems_cli/cli.py" in names and "hevems_pipelines/demo.py" in names
     # the stage layer under the project's own name: a top-level `pipelines` would clash with PyPI's
     tops = {n.split("/")[0] for n in names if "/" in n and ".dist-info/" not in n}
-    assert tops == {"hevems_cli", "hevems_pipelines"}, tops
-    assert not any(n.startswith("hydra_plugins/") for n in names)
+    assert tops == {"hevems_cli", "hevems_pipelines", "hydra_plugins"}, tops
+    # hydra_plugins is the namespace every Hydra plugin shares: ours adds one subpackage (the
+    # sweeper of `hydra/sweeper=optuna`) and no hydra_plugins/__init__.py, which would hide the others
+    plugins = {n.split("/")[1] for n in names if n.startswith("hydra_plugins/")}
+    assert plugins == {"hev_optuna_sweeper"} and "hydra_plugins/__init__.py" not in names, plugins
 
 
 def test_wheel_holds_the_product_not_the_lab(wheel):
