@@ -47,11 +47,12 @@ wheel: $(STAMP)
 # the whole suite (tests/unit/ and tests/integration/), one pytest-xdist worker per CPU the process
 # may use (-n logical; PYTEST_N=0: no workers, one process); CI runs it
 # before `make reproduce-quick`. PYTEST_ARGS passes more, e.g. `make test PYTEST_ARGS="-x -k dp"`;
-# loadgroup: a file marked xdist_group stays on one worker (its module fixture is built once)
+# loadgroup: a file marked xdist_group stays on one worker (its module fixture is built once);
+# --durations=15: the slowest tests at the end, for whoever makes the suite faster
 PYTEST_N ?= logical
 XDIST := -n $(PYTEST_N) --dist loadgroup
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(XDIST) $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q $(XDIST) --durations=15 $(PYTEST_ARGS)
 
 # the edit loop: the unit tier only (fast, in-process tests; tests/unit/)
 test-fast: $(STAMP)
