@@ -210,9 +210,18 @@ _bench("scale", "Jobs per minute of a 16-job sweep per launcher; tracking overhe
 def bench_peers(json_path: str = typer.Option(None, "--json", help="also write the figures to FILE"),
                 quick: bool = typer.Option(False, "--quick", help="3 episodes, the seed's settings only"),
                 episodes: int = typer.Option(None, "--episodes", min=1, help="episodes per run (default 30; 3 with --quick)"),
-                jobs: int = typer.Option(1, "--jobs", min=1, help="runs at a time, one core and one thread each")) -> None:
+                jobs: int = typer.Option(1, "--jobs", min=1, help="runs at a time, one core and one thread each"),
+                search: int = typer.Option(None, "--search", min=1, help="tune ours and SB3 DDPG/TD3 by the same "
+                                           "Optuna search of N trials each (default 6 episodes a trial; "
+                                           "also pip install \"hevems\\[search]\")"),
+                search_dir: str = typer.Option("outputs/bench_peers_search", "--search-dir",
+                                               help="where the searches' Optuna studies live (resumable)")) -> None:
     """Our agents beside Stable-Baselines3 DDPG/TD3/SAC/DQN on the same env and step budget (pip install "hevems\\[peers]")."""
     # on demand, as `_bench`: torch (and SB3 where installed) only for this command
+    if search:
+        importlib.import_module("hevems_cli.bench.peer_search").main(search, episodes=episodes or 6, jobs=jobs,
+                                                                     json_path=json_path, out_dir=search_dir)
+        return
     importlib.import_module("hevems_cli.bench.peers").main(json_path=json_path, quick=quick, episodes=episodes, jobs=jobs)
 
 

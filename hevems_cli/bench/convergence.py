@@ -36,7 +36,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hevems_cli.bench.harness import load_now, machine, median_range, python, short_cycle_csv, version
+from hevems_cli.bench.harness import (
+    exit_with_parent,
+    load_now,
+    machine,
+    median_range,
+    python,
+    short_cycle_csv,
+    version,
+)
 from hevems_cli.errors import HevError
 from hevems_cli.io import write_json_atomic
 from hevems_cli.metrics import CHARGE_SUSTAINING_SOC
@@ -208,7 +216,7 @@ def run_jobs(jobs: list[tuple], workers: int, journal: Path | None = None) -> li
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=exit_with_parent) as pool:
         futures = {pool.submit(one_run, j): i for i, j in enumerate(jobs)}
         out: list[dict | None] = [None] * len(jobs)
         for f in as_completed(futures):

@@ -54,6 +54,25 @@ def machine(*parts: str, load: bool = False) -> str:
     return ", ".join([head, *parts])
 
 
+# ---------------------------------------------------------------- worker processes
+
+
+def exit_with_parent(poll_s: float = 1.0) -> None:
+    """In a benchmark's worker process (a `ProcessPoolExecutor` initializer): exit as soon as the
+    process that started it is gone. A killed or interrupted `hev bench` otherwise leaves its
+    workers running their task to the end, orphaned, on the cores the next run measures on."""
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 # ---------------------------------------------------------------- repeats and cells
 
 

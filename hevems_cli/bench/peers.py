@@ -14,6 +14,8 @@ the deterministic (greedy) policy drives the cycle from SoC_0 and is scored with
 (`DPReference`: SoC-corrected fuel, % of DP): the table's final figures, and the first episode
 (and wall-clock second, training plus evaluations so far) within 5 % / 3 % of DP with the final
 SoC inside the correction's range. Ours evaluate once per round of `train.num_envs` episodes.
+
+`--search N` (`bench.peer_search`) tunes ours and SB3's DDPG / TD3 by the same Optuna search first.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import torch
 
 from hevems_cli.agents.data import TrainingData, build_training_data
 from hevems_cli.agents.trainer import train
-from hevems_cli.bench.harness import cell, machine, version
+from hevems_cli.bench.harness import cell, exit_with_parent, machine, version
 from hevems_cli.configs import compose_typed
 from hevems_cli.dp import solve_cached
 from hevems_cli.env import HevEnv, obs_spec
@@ -134,20 +136,22 @@ class EpisodeEval(BaseCallback):
         return True
 
 
-def sb3_model(method: str, settings: str, env: gym.Env, seed: int):
-    """SB3's `method` with the seed's settings or the library's defaults (`settings`)."""
+def sb3_model(method: str, settings: str, env: gym.Env, seed: int, params: dict | None = None):
+    """SB3's `method` with the seed's settings or the library's defaults (`settings`); `params`
+    (a search trial's keyword arguments, `bench.peer_search`) replace those."""
     cls = getattr(sb3, method)
     kw = {"learning_rate": 1e-3, "gamma": 0.95, "buffer_size": 2000, "batch_size": 64} if settings == "seed" else {}
     if method == "DQN" and settings == "seed":  # the seed's epsilon: from 1 to 0.02 as our DQL (fraction 0.5)
         kw.update(exploration_initial_eps=1.0, exploration_final_eps=0.02, exploration_fraction=0.5)
+    kw.update(params or {})
     return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kw)
 
 
-def run_peer(p: Problem, method: str, settings: str, episodes: int, seed: int) -> dict:
+def run_peer(p: Problem, method: str, settings: str, episodes: int, seed: int, params: dict | None = None) -> dict:
     env = p.gym_env() if method != "DQN" else DiscreteHevEnv(p.gym_env(), DQN_LEVELS)
     eval_env = p.gym_env() if method != "DQN" else DiscreteHevEnv(p.gym_env(), DQN_LEVELS)
     env.reset(seed=seed, options={"cycle": 0})
-    model = sb3_model(method, settings, env, seed)
+    model = sb3_model(method, settings, env, seed, params)
     cb = EpisodeEval(p, eval_env)
     steps = episodes * p.steps_per_episode()
     t0 = time.perf_counter()
@@ -156,9 +160,10 @@ def run_peer(p: Problem, method: str, settings: str, episodes: int, seed: int) -
     return _row(f"SB3 {method}", settings, cb.last, wall, steps, cb.reached)
 
 
-def run_ours(p: Problem, agent: str, episodes: int, seed: int) -> dict:
+def run_ours(p: Problem, agent: str, episodes: int, seed: int, extra: tuple[str, ...] = ()) -> dict:
+    """Our `agent` under experiment=paper; `extra`: overrides on top (a search trial's)."""
     t0 = time.perf_counter()
-    r = train(_paper_cfg(agent, episodes, seed), data=p.td)
+    r = train(_paper_cfg(agent, episodes, seed, extra), data=p.td)
     wall = time.perf_counter() - t0
     s = r.summary
     score = greedy_score(p, p.gym_env(), _our_greedy(r.agent, p))
@@ -189,7 +194,7 @@ def _row(method: str, settings: str, score: dict | None, wall_s: float, env_step
 
 
 def print_table(rows: list[dict]) -> None:
-    print("| method | settings | % of DP | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s | "
+    print("| method | settings | gap to DP % | final SoC | Eq. 10 cost vs DP % | wall s | env steps/s | "
           "episodes to 5 % | to 3 % | s to 5 % | s to 3 % |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         # outside the SoC correction's range the % of DP is an extrapolation (docs/train.md, "Gap to DP")
@@ -227,6 +232,7 @@ _WORKER: dict = {}
 
 def _worker_init(episodes: int) -> None:
     # each worker process builds the problem once (DP from its disk cache) and trains on one thread
+    exit_with_parent()
     os.environ["HEV_NO_PROGRESS"] = "1"
     torch.set_num_threads(1)
     _WORKER["p"] = Problem.build(episodes)

@@ -39,6 +39,7 @@ import torch
 from hevems_cli.bench.harness import (
     DEFAULT_REPEATS,
     cell,
+    exit_with_parent,
     load_now,
     machine,
     median_or_none,
@@ -205,7 +206,7 @@ def bench_convergence(cycle: str, seeds, overrides: list[str], out_root: Path, w
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=exit_with_parent) as pool:
             return list(pool.map(_one_run, jobs))
     return [_one_run(j) for j in jobs]
 

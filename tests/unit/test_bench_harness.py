@@ -41,3 +41,51 @@ def test_short_cycle_is_209_s_from_standstill_to_standstill(tmp_path):
     df = pd.read_csv(harness.short_cycle_csv(tmp_path))
     assert len(df) == 210 and df["time_s"].iloc[-1] - df["time_s"].iloc[0] == 209
     assert df["speed_mps"].iloc[0] == 0 and df["speed_mps"].iloc[-1] == 0
+
+
+POOL_SCRIPT = """
+import multiprocessing as mp, os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from hevems_cli.bench.harness import exit_with_parent
+
+def pid_then_sleep(_):
+    print(os.getpid(), flush=True)
+    time.sleep(120)
+
+if __name__ == "__main__":
+    pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=exit_with_parent)
+    pool.submit(pid_then_sleep, 0)
+    time.sleep(120)
+"""
+
+
+def test_a_pool_worker_exits_when_its_bench_is_killed(tmp_path):
+    """SIGKILL to the process that made the pool: its worker, mid-task (a 120 s sleep), is gone
+    within a few polls instead of finishing the task orphaned."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_SCRIPT)
+    with subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True) as bench:
+        worker = int(bench.stdout.readline())
+        os.kill(bench.pid, signal.SIGKILL)
+        bench.wait()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and _alive(worker):
+        time.sleep(0.2)
+    alive = _alive(worker)
+    if alive:
+        os.kill(worker, signal.SIGKILL)
+    assert not alive
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ", 1)[1][0] != "Z"
+    except FileNotFoundError:
+        return False
