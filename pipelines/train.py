@@ -20,7 +20,7 @@ from hevems_cli.agents.checkpoint import CHECKPOINT, config_dict, load_checkpoin
 from hevems_cli.agents.data import TrainingData
 from hevems_cli.agents.held_out import held_out_scores
 from hevems_cli.agents.loop import Callback, Session
-from hevems_cli.agents.policy import Policy, save_policy
+from hevems_cli.agents.policy import save_policy
 from hevems_cli.configs.train import TrainConfig
 from hevems_cli.env.factor_action import action_meta
 from hevems_cli.errors import StageInterrupted
@@ -84,9 +84,7 @@ def train(cfg: TrainConfig, out_dir: Path | None = None, run: StageRun | None = 
     log_expert_provenance(run, result.training_data.expert_info)
     summary = result.summary
     if split is not None and cfg.train.held_out_eval:
-        policy = Policy.from_agent(result.agent, str(cfg.agent.name), list(cfg.agent.hidden), result.spec,
-                                   action_meta(cfg.env, result.training_data.pt))
-        summary.update(held_out_scores(cfg, policy, split.held_out))
+        summary.update(held_out_scores(cfg, result.policy, split.held_out))
     if checkpoint is not None:
         summary["resumed_from"] = str(checkpoint.get("mlflow_run_id") or checkpoint["path"])
     if result.stopped_early:

@@ -11,11 +11,7 @@ import statistics
 
 from hevems_cli.agents.data import build_training_data
 from hevems_cli.agents.results import policy_rollouts
-
-
-def pct_of_dp(row: dict) -> float:
-    """100 * DP's fuel / the policy's SoC-corrected fuel (100: DP's own; `hev eval`'s pct_of_dp)."""
-    return 100.0 * row["dp_fuel_g"] / row["fuel_corrected_g"] if row["fuel_corrected_g"] > 0 else float("nan")
+from hevems_cli.dp.soc_correction import pct_of_dp
 
 
 def held_out_scores(cfg, policy, trips) -> dict:
@@ -24,7 +20,8 @@ def held_out_scores(cfg, policy, trips) -> dict:
     td = build_training_data(held_cfg, need_expert=False)
     rows, _ = policy_rollouts(held_cfg, td, policy)
     cost = [r["cost_g"] for r in rows]
-    pct = [pct_of_dp(r) for r in rows]
+    pct = [pct_of_dp(r["fuel_corrected_g"], r["dp_fuel_g"]) for r in rows]
+    pct = [float("nan") if x is None else x for x in pct]
     cost_pct = [100.0 * r["dp_cost_g"] / r["cost_g"] for r in rows]
     return {"held_out.trips": len(rows),
             "held_out.median_cost_total": statistics.median(cost),

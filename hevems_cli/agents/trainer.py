@@ -50,6 +50,7 @@ class TrainResult:
     trajectories: dict[str, pd.DataFrame]  # the deployed policy on each training cycle
     summary: dict
     stopped_early: bool
+    policy: Policy  # the deployed network as the policy written and scored (rollouts above)
 
 
 def _env(cfg: TrainConfig, td: TrainingData, spec: ObsSpec, num_envs: int):
@@ -129,4 +130,5 @@ def train(cfg: TrainConfig, callbacks: Sequence[Callback] = (), data: TrainingDa
                                action_meta(cfg.env, s.td.pt))
     rows, trajectories = policy_rollouts(cfg, s.td, policy)
     summary = summarise(cfg, s.td, s.state, rows, stopped_early, deployed)
-    return TrainResult(s.agent, s.spec, s.td, pd.DataFrame(s.state.curve), trajectories, summary, stopped_early)
+    return TrainResult(s.agent, s.spec, s.td, pd.DataFrame(s.state.curve), trajectories, summary, stopped_early,
+                       policy)
