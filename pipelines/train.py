@@ -25,7 +25,6 @@ from hevems_cli.configs.train import TrainConfig
 from hevems_cli.env.factor_action import action_meta
 from hevems_cli.errors import StageInterrupted
 from hevems_cli.io import atomic_write, write_parquet_atomic
-from hevems_cli.plots import _save, plot_soc, plt
 from hevems_cli.splits import with_split_cycles
 from hevems_cli.tracking import StageRun
 
@@ -116,6 +115,8 @@ def write_outputs(cfg: TrainConfig, result: trainer.TrainResult, out_dir: Path, 
         files.append(write_parquet_atomic(traj, out_dir / f"trajectory_{cycle}.parquet",
                                           {"cycle": cycle, "agent": name, "policy": "greedy actor"}))
     if cfg.train.plots and len(curve):
+        from hevems_cli.plots import plot_soc  # matplotlib (~0.9 s of CPU) only where a figure is drawn
+
         names = ", ".join(result.training_data.training_set.names)
         files.append(plot_curve(curve, out_dir / "learning_curve.png", f"{name} on {names} (seed {cfg.seed})"))
         for ref in result.training_data.refs:
@@ -131,6 +132,8 @@ def write_outputs(cfg: TrainConfig, result: trainer.TrainResult, out_dir: Path, 
 
 def plot_curve(curve: pd.DataFrame, path: Path, title: str) -> Path:
     """Return per episode (seed's and shaped) above, the gap to DP (greedy and training) below."""
+    from hevems_cli.plots import _save, plt
+
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     ax1.plot(curve["episode"], curve["total_reward"], lw=0.8, color="tab:blue", label="total reward (seed Eq. 10)")
     if "shaped_return" in curve and not np.allclose(curve["shaped_return"], curve["total_reward"]):

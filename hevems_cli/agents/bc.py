@@ -17,6 +17,7 @@ import torch.nn as nn
 
 from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition
+from hevems_cli.agents.eager_adam import EagerAdam
 from hevems_cli.agents.networks import Actor, saturation_penalty, squash
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import BCConfig
@@ -30,7 +31,7 @@ class BC:
         self.equivalence = bool(equivalence)
         self.amap = a = ActionMap.for_agent(cfg, pe_max_w, equivalence)  # as td3.TD3's
         self.actor = Actor(obs_dim, list(cfg.hidden), a.low, a.high, a.p_on)
-        self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
+        self.opt = EagerAdam(self.actor.parameters(), lr=cfg.lr_actor)
         self.replay = ReplayBuffer(obs_dim, cfg.memory_size)
 
     def greedy_unit(self, obs: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ import torch
 import torch.nn as nn
 
 from hevems_cli.agents.base import Transition, linear_epsilon
+from hevems_cli.agents.eager_adam import EagerAdam
 from hevems_cli.agents.networks import QNetwork, soft_update
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount
 from hevems_cli.agents.replay import ReplayBuffer
@@ -40,7 +41,7 @@ class DQL:
             self.levels = np.linspace(0.0, pe_max_w, cfg.n_actions)
         self.q = QNetwork(obs_dim, list(cfg.hidden), self.levels)
         self.q_target = copy.deepcopy(self.q)
-        self.opt = torch.optim.Adam(self.q.parameters(), lr=cfg.lr_critic, fused=True)
+        self.opt = EagerAdam(self.q.parameters(), lr=cfg.lr_critic, fused=True)
         self.n_updates = 0
         self.replay = ReplayBuffer(obs_dim, cfg.memory_size, 0, cfg.prioritized, cfg.per_alpha, cfg.per_eps)
         self.window = NStepWindow(cfg.n_step, cfg.gamma, num_envs) if cfg.n_step > 1 else None

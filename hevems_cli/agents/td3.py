@@ -27,6 +27,7 @@ from torch.nn import functional
 
 from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition, is_guided, linear_epsilon
+from hevems_cli.agents.eager_adam import EagerAdam
 from hevems_cli.agents.guidance import ExpertGuidance
 from hevems_cli.agents.networks import Actor, Critic, saturation_penalty, soft_update, squash
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount, episode_rows
@@ -59,8 +60,8 @@ class TD3:
         self.critic2 = Critic(obs_dim, list(cfg.hidden)) if cfg.twin_critics else None
         self.critic2_target = copy.deepcopy(self.critic2) if cfg.twin_critics else None
         critics = [*self.critic.parameters(), *(self.critic2.parameters() if cfg.twin_critics else [])]
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
-        self.critic_opt = torch.optim.Adam(critics, lr=cfg.lr_critic, fused=True)
+        self.actor_opt = EagerAdam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
+        self.critic_opt = EagerAdam(critics, lr=cfg.lr_critic, fused=True)
         self.guide = ExpertGuidance(cfg, a) if is_guided(cfg) else None
         self.n_updates = 0
         self._last_actor_loss = 0.0

@@ -367,6 +367,31 @@ print("ok")
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
 
 
+def test_the_agents_optimisers_never_import_torch_dynamo():
+    """A training process builds, steps, saves and restores its agents' optimisers without
+    importing torch._dynamo (2-3 s of CPU; hevems_cli/agents/eager_adam.py): a fresh process, the
+    agents of `hev train` (DDPG's two optimisers, DQL's, BC's)."""
+    code = """
+import sys
+import torch
+from hevems_cli.agents.registry import make_agent
+from hevems_cli.configs.train import BCConfig, DDPGConfig, DQLConfig
+for cfg in (DDPGConfig(), DQLConfig(), BCConfig()):
+    agent = make_agent(cfg, obs_dim=4, pe_max_w=57000.0, num_envs=1)
+    nets = [n for n in vars(agent).values() if isinstance(n, torch.nn.Module)]
+    for opt in [o for o in vars(agent).values() if isinstance(o, torch.optim.Optimizer)]:
+        opt.zero_grad()
+        sum(p.sum() for n in nets for p in n.parameters()).backward()
+        opt.step()
+        opt.load_state_dict(opt.state_dict())
+print("torch._dynamo" in sys.modules)
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "False"
+
+
 def test_a_dp_cache_hit_loads_no_pandas_and_writes_the_same_trajectory(workdir):
     """The second `hev dp` of a config in a folder takes DP's solution from its cache (read from
     Arrow buffers, hevems_cli/dp/cache.py): still no pandas, and the same trajectory.parquet,
