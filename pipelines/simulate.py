@@ -13,7 +13,6 @@ from hevems_cli.errors import HevError
 from hevems_cli.io import write_parquet_atomic
 from hevems_cli.model.api import prepare_steps, rollout, trajectory_figures
 from hevems_cli.model.build import build_powertrain, model_hash
-from hevems_cli.plots import plot_power_split, plot_soc
 from hevems_cli.tracking import StageRun
 
 
@@ -64,6 +63,8 @@ def run(cfg: SimulateConfig, out_dir: Path, run: StageRun) -> dict:
     run.log_artifact(path)
     _check_feasible(cfg, traj, figures["infeasible_steps"], path)
     if cfg.plots:
+        from hevems_cli.plots import plot_power_split, plot_soc  # matplotlib only where a figure is drawn
+
         for fig in (plot_soc({cfg.controller.name: traj}, out_dir / "soc.png", f"SoC on {cycle.name}"),
                     plot_power_split({cfg.controller.name: traj}, out_dir / "power_split.png",
                                      f"Power split on {cycle.name}")):

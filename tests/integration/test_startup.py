@@ -21,6 +21,7 @@ from hevems_cli.cli import app
 from hevems_cli.errors import HevError
 from hevems_cli.tracking import journal as tracking_journal
 from hevems_pipelines import hydra_internals
+from tests.inprocess import run_hev
 
 # background tracking: a recorder and the next `hev` command may meet a store that does not exist yet
 # (tests/conftest.py `workdir`: new_store leaves the store to the stages)
@@ -41,7 +42,9 @@ def _hev(workdir: Path, *args: str, env: dict | None = None) -> subprocess.Compl
 
 
 def _dp(workdir: Path, out: str, *extra: str) -> Path:
-    res = _hev(workdir, "dp", *_cycle(workdir), *COARSE, f"hydra.run.dir={workdir / out}", *extra)
+    """`hev dp` in this process (tests/inprocess.py): the stage's process is not what these tests
+    check, its background recorder (a process of its own either way) is."""
+    res = run_hev("dp", *_cycle(workdir), *COARSE, f"hydra.run.dir={workdir / out}", *extra, cwd=workdir)
     assert res.returncode == 0, res.stderr
     return workdir / out
 
@@ -111,7 +114,7 @@ def test_a_journal_left_halfway_is_recorded_once_by_repair(workdir, monkeypatch)
     res = CliRunner().invoke(app, ["dp", *_cycle(workdir), *COARSE, f"hydra.run.dir={workdir / 'bg'}"])
     assert res.exit_code == 0, res.output
     out, journal = workdir / "bg", workdir / "bg" / tracking.JOURNAL
-    listed = _hev(workdir, "runs")
+    listed = run_hev("runs", cwd=workdir)
     assert "1 journal(s) not in MLflow yet" in listed.stdout and "recorder none" in listed.stdout
     # a recorder that died after opening the run: the run exists, RUNNING, half logged
     monkeypatch.setattr(tracking_journal, "_log_metric_rows", lambda sr, rows: (_ for _ in ()).throw(RuntimeError("killed")))
@@ -120,6 +123,7 @@ def test_a_journal_left_halfway_is_recorded_once_by_repair(workdir, monkeypatch)
     partial = tracking.read_journal(journal)["partial_run_id"]
     mc = tracking.client()
     assert mc.get_run(partial).info.status == "RUNNING"
+    # another process repairs: this one holds the partial run (its pid is the run's hev.pid, alive)
     res = _hev(workdir, "runs", "--repair")
     assert res.returncode == 0, res.stderr
     runs = _runs_of(mc, out)
@@ -128,12 +132,12 @@ def test_a_journal_left_halfway_is_recorded_once_by_repair(workdir, monkeypatch)
     summary = json.loads((out / "summary.json").read_text())
     assert runs[0].data.metrics["fuel_g"] == pytest.approx(summary["fuel_g"])
     assert summary["mlflow_run_id"] == runs[0].info.run_id
-    assert "not in MLflow yet" not in _hev(workdir, "runs").stdout
+    assert "not in MLflow yet" not in run_hev("runs", cwd=workdir).stdout
 
 
 def test_a_failed_background_stage_is_recorded_failed(workdir):
-    res = _hev(workdir, "dp", "cycle=file", f"cycle.path={workdir / 'missing.csv'}", *COARSE,
-               f"hydra.run.dir={workdir / 'bad'}")
+    res = run_hev("dp", "cycle=file", f"cycle.path={workdir / 'missing.csv'}", *COARSE,
+                  f"hydra.run.dir={workdir / 'bad'}", cwd=workdir)
     assert res.returncode == 2 and "missing.csv" in res.stderr
     run_id = tracking.wait_recorded(workdir / "bad")
     run = tracking.client().get_run(run_id)
@@ -159,7 +163,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 def test_a_background_stage_leaves_its_figures_to_the_recorder(workdir):
     """The stage never imports matplotlib; the recorder draws the figures before it logs the
     artifacts, so the run gets the artifacts a sync run of the same config gets."""
-    sync = _hev(workdir, "dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={workdir / 'sync'}", "tracking.mode=sync")
+    sync = run_hev("dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={workdir / 'sync'}", "tracking.mode=sync", cwd=workdir)
     assert sync.returncode == 0, sync.stderr
     bg = subprocess.run([sys.executable, "-X", "importtime", "-m", "hevems_cli.cli", "dp", *_cycle(workdir), *PLOTS,
                          f"hydra.run.dir={workdir / 'bg'}"], cwd=workdir, capture_output=True, text=True, timeout=300,
@@ -195,7 +199,7 @@ def test_figures_a_dead_recorder_left_are_drawn_by_repair(workdir, monkeypatch):
     out = workdir / "bg"
     assert not (out / "soc.png").exists() and not (out / "power_split.png").exists()
     assert "soc.png, power_split.png" in json.loads((out / "summary.json").read_text())["figures_pending"]
-    res = _hev(workdir, "runs", "--repair")
+    res = run_hev("runs", "--repair", cwd=workdir)
     assert res.returncode == 0, res.stderr
     (run,) = _runs_of(tracking.client(), out)
     assert FIGURES <= _artifacts(tracking.client(), run.info.run_id)
@@ -206,7 +210,7 @@ def test_figures_a_dead_recorder_left_are_drawn_by_repair(workdir, monkeypatch):
 def test_untracked_and_sync_stages_draw_their_figures_themselves(workdir):
     for mode in ("tracking.enabled=false", "tracking.mode=sync"):
         out = workdir / mode.split("=")[0]
-        res = _hev(workdir, "dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={out}", mode)
+        res = run_hev("dp", *_cycle(workdir), *PLOTS, f"hydra.run.dir={out}", mode, cwd=workdir)
         assert res.returncode == 0, res.stderr
         assert (out / "soc.png").read_bytes()[:8] == PNG_MAGIC and (out / "power_split.png").is_file()
         assert "figures_pending" not in json.loads((out / "summary.json").read_text())
