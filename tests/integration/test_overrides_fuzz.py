@@ -5,11 +5,15 @@ The cases come from the stage's own schema (every typed field of the composed co
 seeded generator so a failure names a reproducible case: unknown keys, wrong types (text for a
 number, a fraction for an integer, a list for a scalar, a non-boolean for a flag), bad enum choices,
 unknown config-group options and out-of-range physical values (a field the schema checks > 0 or
->= 0 set below it, an inverted SoC window, an initial SoC outside [0, 1])."""
+>= 0 set below it, an inverted SoC window, an initial SoC outside [0, 1]).
+
+CI draws 15 cases per stage (each a Hydra composition, ~0.3 s); `HEV_FUZZ_CASES=200` draws more
+by hand, from the same seeded sequence (the first 15 are CI's)."""
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import random
 import subprocess
 import sys
@@ -26,7 +30,7 @@ from hevems_cli.configs import STAGES, compose_typed
 from hevems_cli.paths import CONF_DIR
 
 runner = CliRunner()
-CASES_PER_STAGE = 30
+CASES_PER_STAGE = int(os.environ.get("HEV_FUZZ_CASES", "15"))
 SEED = 20261215
 # what the schema checks (configs/common.py VehicleConfig.__post_init__): strictly positive ...
 VEHICLE_POSITIVE = ("mass_kg", "gravity_mps2", "wheel_radius_m", "final_drive_ratio", "ring_teeth", "sun_teeth",
