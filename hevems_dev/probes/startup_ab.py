@@ -1,7 +1,8 @@
-"""Whole-process wall and CPU seconds of `hev dp cycle=udds` for several source trees, taking turns
+"""Whole-process wall and CPU seconds of `hev dp cycle=udds` (or of another command,
+`--command="train experiment=smoke cycle=nycc"`) for several source trees, taking turns
 (BENCHMARKS.md, "Start-up": the per-change table and the parent-against-branch figures).
 
-    python -m hevems_dev.probes.startup_ab REPEATS LABEL=TREE [LABEL=TREE ...] [-- extra overrides]
+    python -m hevems_dev.probes.startup_ab REPEATS [--command="STAGE ARGS"] LABEL=TREE [LABEL=TREE ...] [-- extra overrides]
 
 TREE is a source tree put first on PYTHONPATH (e.g. `git archive COMMIT | tar -x -C DIR`, its
 numba cache warmed by one run first: the first run of a fresh tree compiles the kernels). Each run
@@ -38,12 +39,15 @@ def _recorded(folder: str, timeout_s: float = 120.0) -> None:
             time.sleep(0.05)
 
 
-def _run(tree: str, extra: list[str]) -> tuple[float, float]:
+DEFAULT_COMMAND = ["dp", "cycle=udds"]
+
+
+def _run(tree: str, extra: list[str], command: list[str] = DEFAULT_COMMAND) -> tuple[float, float]:
     folder = tempfile.mkdtemp(prefix="hev-startup-")
     env = dict(os.environ, PYTHONPATH=tree, HEV_NO_PROGRESS="1")
     env.pop("MLFLOW_TRACKING_URI", None)
     t0 = time.perf_counter()
-    proc = subprocess.Popen([HEV, "dp", "cycle=udds", *extra], cwd=folder, env=env,
+    proc = subprocess.Popen([HEV, *command, *extra], cwd=folder, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here: tell Popen, which would wait again
@@ -51,7 +55,7 @@ def _run(tree: str, extra: list[str]) -> tuple[float, float]:
     err = proc.stderr.read().decode()[-500:]
     proc.stderr.close()
     if status:
-        raise SystemExit(f"{tree}: hev dp failed: {err}")
+        raise SystemExit(f"{tree}: hev {command[0]} failed: {err}")
     _recorded(folder)
     shutil.rmtree(folder, ignore_errors=True)
     return wall, usage.ru_utime + usage.ru_stime
@@ -60,13 +64,17 @@ def _run(tree: str, extra: list[str]) -> tuple[float, float]:
 def main(argv: list[str]) -> None:
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
     argv = argv[:argv.index("--")] if "--" in argv else argv
+    command = DEFAULT_COMMAND
+    for a in [a for a in argv if a.startswith("--command=")]:
+        command = a.split("=", 1)[1].split()
+        argv.remove(a)
     repeats, trees = int(argv[0]), dict(a.split("=", 1) for a in argv[1:])
     load0 = os.getloadavg()
     runs: dict[str, list[tuple[float, float]]] = {label: [] for label in trees}
     for _ in range(repeats):
         for label, tree in trees.items():
-            runs[label].append(_run(tree, extra))
-    print(f"hev dp cycle=udds {' '.join(extra)}: {repeats} repeats taking turns, load average "
+            runs[label].append(_run(tree, extra, command))
+    print(f"hev {' '.join(command)} {' '.join(extra)}: {repeats} repeats taking turns, load average "
           f"{load0[0]:.2f} before, {os.getloadavg()[0]:.2f} after")
     print(f"  {'tree':<30} {'wall s median [min, max]':>26} {'CPU s median [min]':>20}")
     for label, rs in runs.items():
