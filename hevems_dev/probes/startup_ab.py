@@ -64,10 +64,9 @@ def _run(tree: str, extra: list[str], command: list[str] = DEFAULT_COMMAND) -> t
 def main(argv: list[str]) -> None:
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
     argv = argv[:argv.index("--")] if "--" in argv else argv
-    command = DEFAULT_COMMAND
-    for a in [a for a in argv if a.startswith("--command=")]:
-        command = a.split("=", 1)[1].split()
-        argv.remove(a)
+    given = [a.split("=", 1)[1].split() for a in argv if a.startswith("--command=")]
+    command = given[-1] if given else DEFAULT_COMMAND
+    argv = [a for a in argv if not a.startswith("--command=")]
     repeats, trees = int(argv[0]), dict(a.split("=", 1) for a in argv[1:])
     load0 = os.getloadavg()
     runs: dict[str, list[tuple[float, float]]] = {label: [] for label in trees}
