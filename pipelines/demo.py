@@ -42,6 +42,7 @@ class DemoPlan:
     skip_ingest: bool = False
     out_root: Path | None = None
     env: dict | None = None  # environment of the subprocesses (None: inherit)
+    hev: list[str] | None = None  # the command that starts a stage's process (None: this environment's `hev`)
 
 
 def _hev() -> list[str]:
@@ -66,11 +67,11 @@ def _noise(line: str) -> bool:
     return "\r" in line or "%|" in line or "INFO mlflow" in line
 
 
-def run_stage(args: list[str], env: dict | None, log) -> float:
+def run_stage(args: list[str], env: dict | None, log, hev: list[str] | None = None) -> float:
     cmd = ["hev", *args]
     log(f"$ {shlex.join(cmd)}")
     t0 = time.perf_counter()
-    res = subprocess.run([*_hev(), *args], env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    res = subprocess.run([*(hev or _hev()), *args], env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     dt = time.perf_counter() - t0
     tail = [ln for ln in res.stdout.splitlines() if ln.strip() and not _noise(ln)][-6:]
     for ln in tail:
@@ -106,20 +107,22 @@ def run_demo(plan: DemoPlan, log=print) -> dict:
     root.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     if not plan.skip_ingest:
-        timings["ingest"] = run_stage(["ingest", *plan.ingest, f"hydra.run.dir={root / 'ingest'}"], plan.env, log)
+        timings["ingest"] = run_stage(["ingest", *plan.ingest, f"hydra.run.dir={root / 'ingest'}"], plan.env, log,
+                                      plan.hev)
     timings["dp"] = run_stage(["dp", f"cycle={plan.train_cycle}", *plan.dp, f"hydra.run.dir={root / 'dp'}"],
-                              plan.env, log)
+                              plan.env, log, plan.hev)
     train_runs: dict[str, str] = {}
     for agent in plan.agents:
         d = root / f"train_{agent}"
         timings[f"train {agent}"] = run_stage(
-            ["train", f"agent={agent}", f"cycle={plan.train_cycle}", *plan.train, f"hydra.run.dir={d}"], plan.env, log)
+            ["train", f"agent={agent}", f"cycle={plan.train_cycle}", *plan.train, f"hydra.run.dir={d}"], plan.env, log,
+            plan.hev)
         rid = _summary(d).get("mlflow_run_id")
         train_runs[agent] = rid or str(d)
     runs = ",".join(train_runs.values())
     ev = root / "eval"
     timings["eval"] = run_stage(["eval", plan.eval_cycle, f"eval.runs=[{runs}]", *plan.eval, f"hydra.run.dir={ev}"],
-                                plan.env, log)
+                                plan.env, log, plan.hev)
     summary = _summary(ev)
     timings["total"] = time.perf_counter() - t_all
     log("")

@@ -9,6 +9,10 @@ Fixtures: `workdir` (an isolated working directory with its own MLflow store, co
 `empty_store` unless the test is marked `new_store`), `pt` (the default
 powertrain), `udds` (its UDDS steps) and the `ingest_` helpers. The suite runs under pytest-xdist
 (`-n auto`): a test that writes anything uses `workdir` or `tmp_path`, never the checkout.
+
+Start-up: on a cold numba cache the controller compiles the kernels once before the workers start
+(`pytest_sessionstart`, tests/numba_warmup.py); each integration worker forks the `hev` processes
+its tests start through `HEV_FAST` from a zygote (tests/integration/conftest.py, tests/hev_zygote.py).
 """
 
 from __future__ import annotations
@@ -31,6 +35,19 @@ TIERS = ("unit", "integration")
 # --dist loadgroup hands out the xdist_group files, several tests each, before single tests)
 LONG_FIRST = ("test_pipeline_smoke.py", "test_agents_training.py", "test_sweep_signals.py",
               "test_store_concurrency.py", "test_docs.py", "test_launchers.py", "test_kill_resume.py")
+
+
+def pytest_sessionstart(session):
+    """On a cold numba cache (a fresh clone, an edited kernel), the controller of an xdist run fills
+    it on every core before its workers start (tests/numba_warmup.py: otherwise each worker and
+    each `hev` process a test starts compiles the same kernels again)."""
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    from tests.numba_warmup import warm_up
+
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    warm_up(log=reporter.write_line if reporter is not None else print)
 
 
 def _long(item) -> bool:

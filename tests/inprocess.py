@@ -13,6 +13,7 @@ what a fresh process prints while importing (the worker imported those modules b
 Stay in a subprocess: signals, process liveness, exit codes seen across processes, sweeps with a
 process launcher, the wheel, start-up cost and imports (tests/integration/test_startup.py), and
 the one line that is a whole process's stderr (tests/integration/test_one_line_failures.py).
+A test that needs a process but not a fresh interpreter forks one (tests/hev_zygote.py, `HEV_FAST`).
 """
 
 from __future__ import annotations

@@ -8,12 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
+
 HEV = str(Path(sys.executable).with_name("hev"))
 
 
 def test_bench_sdp_quick_table_and_same_values(tmp_path):
     out = tmp_path / "sdp.json"
-    r = subprocess.run([HEV, "bench", "sdp", "--quick", "--repeats", "2", "--json", str(out)], cwd=tmp_path,
+    r = subprocess.run([*HEV_FAST, "bench", "sdp", "--quick", "--repeats", "2", "--json", str(out)], cwd=tmp_path,
                        env=dict(os.environ, HEV_NO_PROGRESS="1"), capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     lines = r.stdout.splitlines()

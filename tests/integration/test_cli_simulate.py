@@ -4,20 +4,20 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 
 import pytest
 from typer.testing import CliRunner
 
 from hevems_cli import tracking
 from hevems_cli.cli import app
+from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 from tests.inprocess import run_hev as _hev  # in this process: the `hev` process is not what these check
 
 runner = CliRunner()
 
 
 def _hev_process(*args, cwd=None, env=None):
-    return subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], capture_output=True, text=True,
+    return subprocess.run([*HEV_FAST, *args], capture_output=True, text=True,
                           cwd=cwd, env=env, timeout=300)
 
 

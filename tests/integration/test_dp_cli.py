@@ -23,6 +23,7 @@ from hevems_cli.model.api import TRAJECTORY_COLUMNS, prepare_steps
 from hevems_cli.model.build import build_powertrain
 from hevems_cli.tracking import StageRun
 from hevems_pipelines import dp as pipeline
+from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 from tests.inprocess import run_hev
 
 HEV = str(Path(sys.executable).with_name("hev"))
@@ -34,7 +35,7 @@ COARSE = ["dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.progress=false"]
 def _hev(tmp_path, *args, timeout=120):
     """`hev dp ARGS` through the console script, in its own process."""
     env = dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{tmp_path}/mlflow.db")
-    return subprocess.run([HEV, "dp", *args], cwd=tmp_path, env=env, capture_output=True, text=True,
+    return subprocess.run([*HEV_FAST, "dp", *args], cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=timeout)
 
 

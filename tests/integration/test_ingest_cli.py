@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from hevems_cli.ingest.synthetic import bad_log, write_xlsx
+from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 from tests.inprocess import run_hev
 
 HEV = str(Path(sys.executable).with_name("hev"))
@@ -22,7 +23,7 @@ def hev(args, cwd, env=None, timeout=180):
     import os
 
     e = {**os.environ, **(env or {})}
-    return subprocess.run([HEV, "ingest", *args], cwd=cwd, env=e, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([*HEV_FAST, "ingest", *args], cwd=cwd, env=e, capture_output=True, text=True, timeout=timeout)
 
 
 def hev_here(args, cwd, env=None):

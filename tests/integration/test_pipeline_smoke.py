@@ -1,4 +1,5 @@
-"""CI smoke test: the demo's pipeline (ingest -> dp -> train x3 -> eval, each a `hev` subprocess) on
+"""CI smoke test: the demo's pipeline (ingest -> dp -> train x3 -> eval, each a `hev` process, forked
+from the worker's zygote: tests/hev_zygote.py; `make reproduce-quick` runs fresh ones) on
 short cycles with a tiny budget, then `hev export` and `hev report` (in this process); checks that
 every artefact exists, parses and hangs together. Not a quality check: two training episodes learn
 nothing."""
@@ -14,6 +15,7 @@ import pytest
 from hevems_cli import tracking
 from hevems_cli.paths import CONF_DIR, DATA_DIR
 from hevems_pipelines.demo import AGENTS, DemoPlan, run_demo
+from tests.hev_zygote import HEV_FAST
 from tests.inprocess import run_hev
 
 COARSE = ["soc_step=0.002", "pe_step_w=1000"]
@@ -37,7 +39,7 @@ def test_whole_pipeline_on_short_cycles(workdir):
         dp=[f"dp.{o}" for o in COARSE],
         train=[*_tiny_train(), *[f"dp.{o}" for o in COARSE]],
         eval=[*[f"eval.dp.{o}" for o in COARSE], "eval.curve_min_points=5", "sdp.soc_step=0.01", "sdp.pe_step_w=2000"],
-        out_root=workdir / "demo", env=env,
+        out_root=workdir / "demo", env=env, hev=HEV_FAST,
     )
     lines: list[str] = []
     res = run_demo(plan, log=lines.append)

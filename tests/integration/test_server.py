@@ -18,6 +18,7 @@ from hevems_cli import server
 from hevems_cli.bench import short_cycle_csv
 from hevems_cli.cli import app
 from hevems_cli.tracking import client, wait_recorded
+from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 
 # one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
 pytestmark = pytest.mark.xdist_group("server")
@@ -41,7 +42,7 @@ def tracking_server(tmp_path_factory):
 
 def _hev(args: list[str], cwd: Path, url: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, MLFLOW_TRACKING_URI=url, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
-    return subprocess.run([*HEV, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+    return subprocess.run([*HEV_FAST, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 
 def test_server_refuses_unusable_arguments_in_one_line(tmp_path):

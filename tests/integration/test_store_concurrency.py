@@ -10,10 +10,11 @@ import sys
 from pathlib import Path
 
 from hevems_cli import tracking
+from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 
 
 def _start(*args, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "hevems_cli.cli", *args], cwd=cwd, stdout=subprocess.PIPE,
+    return subprocess.Popen([*HEV_FAST, *args], cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{cwd / 'mlflow.db'}"})
 
@@ -100,7 +101,7 @@ def test_a_second_sweep_into_a_folder_where_one_runs_is_refused_in_one_line(work
     assert lock is not None and holder is None
     args = ["simulate", "-m", "cycle=udds,hwfet", "plots=false", f"hydra.sweep.dir={sweep}"]
     try:
-        res = subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], cwd=workdir, capture_output=True,
+        res = subprocess.run([*HEV_FAST, *args], cwd=workdir, capture_output=True,
                              text=True, timeout=600)
         assert claim_sweep_dir(sweep) == (None, f"pid {os.getpid()}")
     finally:
@@ -109,7 +110,7 @@ def test_a_second_sweep_into_a_folder_where_one_runs_is_refused_in_one_line(work
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert lines[0].startswith("hev simulate: error: hydra.sweep.dir=") and "another sweep is running" in lines[0]
     assert not list(sweep.glob("*/.hydra")) and not (sweep / ".mlflow_parent_run").exists()
-    res = subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], cwd=workdir, capture_output=True,
+    res = subprocess.run([*HEV_FAST, *args], cwd=workdir, capture_output=True,
                          text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     mc = tracking.client()

@@ -6,7 +6,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +35,7 @@ from hevems_cli.model.api import prepare_steps, rollout
 from hevems_cli.model.build import build_powertrain
 from hevems_pipelines.runner import interruptible
 from hevems_pipelines.train import train
+from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 from tests.inprocess import run_hev
 
 runner = CliRunner()
@@ -369,7 +369,7 @@ def test_two_job_multirun_gives_a_parent_and_two_finished_children(workdir, laun
             f"hydra/launcher={launcher}", f"hydra.sweep.dir={workdir}/sweep"]
     if launcher == "joblib":  # its jobs run in worker processes: the sweep is a process of its own too
         args.append("hydra.launcher.n_jobs=2")
-        res = subprocess.run([sys.executable, "-m", "hevems_cli.cli", *args], cwd=workdir, env=env,
+        res = subprocess.run([*HEV_FAST, *args], cwd=workdir, env=env,
                              capture_output=True, text=True, timeout=600)
     else:  # basic runs the jobs in the sweep's own process: here (tests/inprocess.py)
         res = run_hev(*args, cwd=workdir, env=env)
