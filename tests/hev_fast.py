@@ -1,6 +1,7 @@
 """`hev ARGS` started by a test, forked from the worker's zygote when one serves (tests/hev_zygote.py).
 
-Run as `python -I -S tests/hev_fast.py ARGS` (`tests.hev_zygote.HEV_FAST`): no site, nothing but
+Run as `python -I -S tests/hev_fast.py ARGS` (`tests.hev_zygote.HEV_FAST`), or with `--python -c
+CODE ARGS` for `python -c CODE ARGS` (`PYTHON_C_FAST`): no site, nothing but
 the standard library, so this process starts in milliseconds. It hands its working directory, its
 environment and its stdin/stdout/stderr to the zygote named by $HEV_TEST_ZYGOTE, which forks a `hev`
 process that already holds the imports; this process then stands for it: a SIGINT, SIGTERM, SIGHUP,
@@ -21,6 +22,8 @@ FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signa
 
 
 def _real_hev(args: list[str]) -> None:
+    if args[:1] == ["--python"]:
+        os.execv(sys.executable, [sys.executable, *args[1:]])
     hev = os.path.join(os.path.dirname(sys.executable), "hev")
     os.execv(hev, [hev, *args])
 

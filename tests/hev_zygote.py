@@ -1,5 +1,6 @@
 """A zygote per pytest worker: one process that imports what `hev` imports, once, and forks a `hev`
-process for each command a test starts through `HEV_FAST` (tests/hev_fast.py).
+process for each command a test starts through `HEV_FAST` (tests/hev_fast.py), and a `python -c`
+interpreter for each script a test starts through `PYTHON_C_FAST`.
 
 Why: a fresh `hev` process spends 4-9 s of CPU importing MLflow (and configuring its SQLAlchemy
 store), torch, numba, pandas and Hydra before it does anything (docs/ARCHITECTURE.md, "What a hev
@@ -41,12 +42,12 @@ import sys
 import tempfile
 import threading
 import time
-import traceback
 import types
 from pathlib import Path
 
 TESTS = Path(__file__).resolve().parent
 HEV_FAST = [sys.executable, "-I", "-S", str(TESTS / "hev_fast.py")]
+PYTHON_C_FAST = [*HEV_FAST, "--python", "-c"]  # `python -c CODE ARGS`, forked the same way
 HEV_SCRIPT = str(Path(sys.executable).with_name("hev"))
 ENV_VAR = "HEV_TEST_ZYGOTE"
 
@@ -200,12 +201,16 @@ def _child(request: dict, fds: list[int], sockets: list, set_by_imports: dict) -
         os.environ.update(request["env"])
         for key, value in set_by_imports.items():
             os.environ.setdefault(key, value)
-        sys.argv = [HEV_SCRIPT, *request["args"]]
-        sys.path[0] = str(Path(HEV_SCRIPT).parent)
-        main = types.ModuleType("__main__")  # the console script's, as multiprocessing's spawn reads it
-        main.__file__ = HEV_SCRIPT
+        main = types.ModuleType("__main__")  # multiprocessing's spawn reads it
         sys.modules["__main__"] = main
-        code = _run_hev()
+        args = request["args"]
+        if args[:2] == ["--python", "-c"]:  # as `python -c`: argv[0] '-c', the working directory first
+            sys.argv, sys.path[0] = ["-c", *args[3:]], ""
+            code = _run_python(lambda: exec(compile(args[2], "<string>", "exec"), main.__dict__))
+        else:  # the console script
+            sys.argv, sys.path[0] = [HEV_SCRIPT, *args], str(Path(HEV_SCRIPT).parent)
+            main.__file__ = HEV_SCRIPT
+            code = _run_python(_hev_main)
     finally:
         os._exit(code)
 
@@ -226,22 +231,24 @@ def _default_signals() -> None:
     signal.pthread_sigmask(signal.SIG_SETMASK, [])
 
 
-def _run_hev() -> int:
-    """The `hev` console script and the interpreter's ending: exit status, traceback, exit handlers."""
+def _hev_main() -> None:
+    from hevems_cli.cli import app
+
+    app()
+
+
+def _run_python(main) -> int:
+    """`main()` and the interpreter's ending: exit status, traceback, exit handlers."""
     interrupted = False
     try:
-        from hevems_cli.cli import app
-
-        app()
+        main()
         code = 0
     except SystemExit as exc:
         code = _exit_code(exc.code)
-    except KeyboardInterrupt:
-        traceback.print_exc()
-        interrupted, code = True, 1
-    except BaseException:  # noqa: BLE001 -- as the interpreter does: a traceback, status 1
-        sys.excepthook(*sys.exc_info())
-        code = 1
+    except BaseException as exc:  # noqa: BLE001 -- as the interpreter does: a traceback, status 1
+        tb = _without_own_frames(exc.__traceback__)
+        sys.excepthook(type(exc), exc.with_traceback(tb), tb)
+        interrupted, code = isinstance(exc, KeyboardInterrupt), 1
     threading._shutdown()  # what the interpreter does on its way out: join threads,
     atexit._run_exitfuncs()  # then the exit handlers
     for stream in (sys.stdout, sys.stderr):
@@ -253,6 +260,14 @@ def _run_hev() -> int:
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         os.kill(os.getpid(), signal.SIGINT)
     return code
+
+
+def _without_own_frames(tb):
+    """The traceback from the first frame that is not this file's (the interpreter's own frames
+    are not in a fresh process's traceback either)."""
+    while tb is not None and tb.tb_frame.f_code.co_filename == __file__:
+        tb = tb.tb_next
+    return tb
 
 
 def _exit_code(value) -> int:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.hev_zygote import ENV_VAR, HEV_FAST, HEV_SCRIPT
+from tests.hev_zygote import ENV_VAR, HEV_FAST, HEV_SCRIPT, PYTHON_C_FAST
 
 QUICK = ["tracking.enabled=false", "plots=false"]
 # a stage that runs until it is stopped: a training of many episodes on a short standard cycle
@@ -49,6 +49,17 @@ def test_the_zygote_serves_this_worker():
                                   ["simulate", "cycle=nycc", *QUICK, "hydra.run.dir=out"]])
 def test_a_forked_hev_prints_and_exits_as_a_fresh_one(args, tmp_path):
     forked, fresh = _both(args, tmp_path)
+    assert (forked.returncode, forked.stdout, forked.stderr) == (fresh.returncode, fresh.stdout, fresh.stderr)
+
+
+@pytest.mark.parametrize("code", ["import sys; print(sys.argv, sys.path[0] == ''); sys.exit(3)",
+                                  "raise ValueError('bad')", "import sys; sys.exit('a message')",
+                                  "import os, signal; os.kill(os.getpid(), signal.SIGUSR1)"])
+def test_python_c_forked_prints_and_exits_as_a_fresh_interpreter(code, tmp_path):
+    import sys
+
+    forked, fresh = (subprocess.run([*cmd, code, "x", "y"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+                     for cmd in (PYTHON_C_FAST, [sys.executable, "-c"]))
     assert (forked.returncode, forked.stdout, forked.stderr) == (fresh.returncode, fresh.stdout, fresh.stderr)
 
 

@@ -21,6 +21,7 @@ from hevems_cli.configs import compose_typed
 from hevems_cli.errors import HevError, StageInterrupted
 from hevems_pipelines import runs as runs_stage
 from hevems_pipelines.runner import interruptible, sweep_variants
+from tests.hev_zygote import PYTHON_C_FAST  # `python -c`, forked (tests/hev_zygote.py)
 from tests.inprocess import run_hev
 
 # unusable, read-only, new stores, and stages that meet a store that does not exist yet
@@ -106,7 +107,7 @@ app()
 
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
 def test_a_signal_marks_the_run_killed_and_exits_128_plus_signum(workdir, sig):
-    res = subprocess.run([sys.executable, "-c", SELF_KILLING_STAGE.format(sig=sig)], capture_output=True,
+    res = subprocess.run([*PYTHON_C_FAST, SELF_KILLING_STAGE.format(sig=sig)], capture_output=True,
                          text=True, cwd=workdir, timeout=300)
     signum = getattr(signal, sig)
     assert res.returncode == 128 + signum, res.stderr
@@ -354,7 +355,7 @@ app()
 
 
 def test_a_store_failing_mid_run_is_one_line_and_keeps_the_outputs(workdir):
-    res = subprocess.run([sys.executable, "-c", STORE_DIES_MID_RUN], capture_output=True, text=True,
+    res = subprocess.run([*PYTHON_C_FAST, STORE_DIES_MID_RUN], capture_output=True, text=True,
                          cwd=workdir, timeout=300)
     assert res.returncode == 2
     line = _one_error_line(res, "simulate")
@@ -378,7 +379,7 @@ def test_a_choice_outside_its_enum_is_one_line_naming_key_and_choices(workdir, s
 def test_a_signal_during_a_sweep_kills_the_job_and_the_parent_run(workdir):
     script = SELF_KILLING_STAGE.format(sig="SIGTERM").replace(
         '"plots=false", "hydra.run.dir=run"', '"-m", "cycle=udds,hwfet", "plots=false", "hydra.sweep.dir=sweep"')
-    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=workdir, timeout=300)
+    res = subprocess.run([*PYTHON_C_FAST, script], capture_output=True, text=True, cwd=workdir, timeout=300)
     assert res.returncode == 128 + signal.SIGTERM, res.stderr
     mc = tracking.client()
     runs = mc.search_runs([mc.get_experiment_by_name("hev-simulate").experiment_id])

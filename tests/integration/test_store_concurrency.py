@@ -6,11 +6,10 @@ from __future__ import annotations
 import os
 import sqlite3
 import subprocess
-import sys
 from pathlib import Path
 
 from hevems_cli import tracking
-from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
+from tests.hev_zygote import HEV_FAST, PYTHON_C_FAST  # a forked `hev` (tests/hev_zygote.py)
 
 
 def _start(*args, cwd: Path) -> subprocess.Popen:
@@ -70,12 +69,12 @@ def test_five_processes_opening_a_sqlite_store_while_a_sixth_migrates_it_all_suc
     fix they took that stamp for a finished store, skipped the lock and migrated it again."""
     import time
 
-    procs = [subprocess.Popen([sys.executable, "-c", FIRST_USE, str(tmp_path), str(i)], stdout=subprocess.PIPE,
+    procs = [subprocess.Popen([*PYTHON_C_FAST, FIRST_USE, str(tmp_path), str(i)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for i in range(1, 6)]
     deadline = time.monotonic() + 300
     while not all((tmp_path / f"ready{i}").exists() for i in range(1, 6)) and time.monotonic() < deadline:
         time.sleep(0.05)
-    procs.append(subprocess.Popen([sys.executable, "-c", FIRST_USE, str(tmp_path), "0"], stdout=subprocess.PIPE,
+    procs.append(subprocess.Popen([*PYTHON_C_FAST, FIRST_USE, str(tmp_path), "0"], stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True))
     while not _migrating(tmp_path / "mlflow.db") and procs[-1].poll() is None and time.monotonic() < deadline:
         time.sleep(0.002)
