@@ -56,6 +56,7 @@ def main(args: list[str]) -> None:
         conn.close()
         _real_hev(args)
     pid = int(reply.split()[1])
+
     def forward(signum, _frame):
         try:
             os.kill(pid, signum)
@@ -64,20 +65,14 @@ def main(args: list[str]) -> None:
 
     for sig in FORWARDED:
         signal.signal(sig, forward)
-    status = None
-    while status is None:
-        try:
-            status = _recv_line(conn, buf)
-        except InterruptedError:
-            continue
-        if status is None:  # the zygote went away: the `hev` process with it
-            sys.exit(1)
+    status = _recv_line(conn, buf)  # a forwarded signal does not interrupt it (PEP 475)
+    if status is None:  # the zygote went away: the `hev` process with it
+        sys.exit(1)
     kind, value = status.split()
     if kind == "signal":
         sig = int(value)
         signal.signal(sig, signal.SIG_DFL)
         os.kill(os.getpid(), sig)
-    sys.stdout.flush()
     os._exit(int(value))
 
 

@@ -22,8 +22,8 @@ and so stays with a fresh process (`HEV`):
 - an environment whose import-time variables (PYTHON*, NUMBA_*, OMP_*, MPL*, locale, ...) differ
   from the worker's: the zygote declines it and `hev_fast` execs the real `hev`.
 
-`start(tmp)` starts the zygote of this process; tests/conftest.py does it once per worker (the
-`hev_zygote` session fixture) and sets $HEV_TEST_ZYGOTE, which `hev_fast` reads. The zygote ends
+`start(tmp)` starts the zygote of this process; tests/integration/conftest.py does it once per
+worker (the `hev_zygote` session fixture) and sets $HEV_TEST_ZYGOTE, which `hev_fast` reads. The zygote ends
 with its worker.
 """
 

@@ -4,7 +4,7 @@ On a fresh clone no kernel is in numba's cache (`__pycache__/*.nbi|*.nbc` beside
 and every process that meets a kernel before some process has written it compiles it again: the
 two xdist workers and each `hev` process that a test starts. Measured on the 2-core machine, a cold
 `make test` spent about 230 CPU-s more than a warm one (626 s against 486 s of wall), while compiling
-everything once costs about 40 CPU-s. So the controller (tests/conftest.py, `pytest_sessionstart`)
+everything once costs about 56 CPU-s. So the controller (tests/conftest.py, `pytest_sessionstart`)
 runs the parts below, one process each, side by side, and the workers start on a warm cache.
 
 A part is a list of `hev` commands, untracked, on short cycles and coarse grids, run in one process
@@ -52,14 +52,11 @@ NOT_WARMED = ("hevems_cli/dp/reference.py",)
 _CACHED_JIT = re.compile(r"cache\s*=\s*True")
 
 
-def kernel_sources() -> list[Path]:
-    """The source files that declare a cached numba kernel."""
-    return sorted(p for top in KERNEL_ROOTS for p in (ROOT / top).rglob("*.py")
-                  if _CACHED_JIT.search(p.read_text(encoding="utf-8")))
-
-
 def warmed_sources() -> list[Path]:
-    return [p for p in kernel_sources() if p.relative_to(ROOT).as_posix() not in NOT_WARMED]
+    """The source files that declare a cached numba kernel the parts compile."""
+    return sorted(p for top in KERNEL_ROOTS for p in (ROOT / top).rglob("*.py")
+                  if p.relative_to(ROOT).as_posix() not in NOT_WARMED
+                  and _CACHED_JIT.search(p.read_text(encoding="utf-8")))
 
 
 def cache_is_warm() -> bool:
@@ -94,8 +91,8 @@ def run_part(index: int) -> int:
     from tests.inprocess import run_hev
 
     with tempfile.TemporaryDirectory(prefix="hev-numba-warmup-") as tmp:
-        for argv in PARTS[index]:
-            res = run_hev(*argv, f"hydra.run.dir={Path(tmp) / argv[0]}", cwd=Path(tmp),
+        for i, argv in enumerate(PARTS[index]):
+            res = run_hev(*argv, f"hydra.run.dir={Path(tmp) / f'{i}-{argv[0]}'}", cwd=Path(tmp),
                           env={**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{tmp}/mlflow.db"})
             if res.returncode != 0:
                 print(f"hev {' '.join(argv)}: exit {res.returncode}\n{res.stderr}", file=sys.stderr)

@@ -5,12 +5,8 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
-from pathlib import Path
 
 from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
-
-HEV = str(Path(sys.executable).with_name("hev"))
 
 
 def test_bench_sdp_quick_table_and_same_values(tmp_path):

@@ -5,9 +5,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -26,7 +24,6 @@ from hevems_pipelines import dp as pipeline
 from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 from tests.inprocess import run_hev
 
-HEV = str(Path(sys.executable).with_name("hev"))
 SUMMARY_KEYS = {"fuel_g", "fuel_l_per_100km", "mpg", "soc_final", "cost_total", "soc_points", "action_points",
                 "steps", "kernel_s", "wall_s", "trace_misses", "mlflow_run_id"}
 COARSE = ["dp.soc_step=0.005", "dp.pe_step_w=2000", "dp.progress=false"]

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
@@ -15,8 +14,6 @@ import pytest
 from hevems_cli.ingest.synthetic import bad_log, write_xlsx
 from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 from tests.inprocess import run_hev
-
-HEV = str(Path(sys.executable).with_name("hev"))
 
 
 def hev(args, cwd, env=None, timeout=180):

@@ -8,7 +8,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -23,7 +22,6 @@ from tests.hev_zygote import HEV_FAST  # a forked `hev` (tests/hev_zygote.py)
 # one xdist worker runs this file: its module fixture is built once (make test: --dist loadgroup)
 pytestmark = pytest.mark.xdist_group("server")
 
-HEV = [sys.executable, "-m", "hevems_cli.cli"]
 runner = CliRunner()
 
 
