@@ -8,6 +8,11 @@ raised at once (a user pressing Ctrl-C twice does not wait for the round), unles
 `DUPLICATE_S` of the first: Ctrl-C reaches a sweep's job processes from the terminal and again
 from the launcher, which forwards it; that is one request to stop, not two.
 
+`shielded()` is a block no signal interrupts: a call into the tracking store. A SIGTERM raised
+inside SQLite's `executemany` (a metric batch) left that connection's write lock held, so the
+KILLED status that followed waited on it and failed ("database is locked"). The signal is
+raised as the block ends, unless an enclosing `deferred()` takes it at its own safe point.
+
 `received()` tells whether this process has had a signal at all: a sweep's job process that
 had one starts no further job.
 """
@@ -51,6 +56,19 @@ def deferred() -> Iterator[None]:
         yield
     finally:
         _depth -= 1
+
+
+@contextmanager
+def shielded() -> Iterator[None]:
+    with deferred():
+        yield
+    check()
+
+
+def check() -> None:
+    """Raise a pending signal here, unless an enclosing `deferred()` takes it at its safe point."""
+    if not _depth:
+        raise_pending()
 
 
 def raise_pending() -> None:

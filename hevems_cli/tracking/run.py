@@ -14,6 +14,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from hevems_cli import interrupts
 from hevems_cli.errors import HevError
 from hevems_cli.tracking.liveness import process_tags
 from hevems_cli.tracking.store import store_error
@@ -68,7 +69,8 @@ class StageRun:
 
     def _call(self, method: str, *args, **kwargs):
         try:
-            return getattr(self.client, method)(*args, **kwargs)
+            with interrupts.shielded():  # a signal waits for the store call's end (interrupts.py)
+                return getattr(self.client, method)(*args, **kwargs)
         except Exception as exc:  # MLflow / SQLAlchemy / HTTP errors have no common base class
             kept = f"; local outputs are kept in {self.out_dir}" if self.out_dir is not None else ""
             err = store_error(self.store or "?", exc, method)

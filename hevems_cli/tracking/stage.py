@@ -12,6 +12,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from pathlib import Path
 
+from hevems_cli import interrupts
 from hevems_cli.errors import StageInterrupted
 from hevems_cli.tracking.journal import open_journal
 from hevems_cli.tracking.run import StageRun, flatten, run_tags
@@ -31,8 +32,10 @@ def stage_run(stage: str, cfg, out_dir: Path, sweep_dir: Path | None = None, tag
         yield StageRun()
         return
     background = str(tcfg.get("mode") or "sync") == "background" and sweep_dir is None
-    sr = open_journal(stage, cfg, out_dir, tags) if background else _open_run(stage, cfg, out_dir, sweep_dir, tags)
+    with interrupts.deferred():  # a signal while the run opens is raised below, where it ends KILLED
+        sr = open_journal(stage, cfg, out_dir, tags) if background else _open_run(stage, cfg, out_dir, sweep_dir, tags)
     try:
+        interrupts.check()
         yield sr
     except StageInterrupted:
         sr.finish("KILLED")
