@@ -31,8 +31,10 @@ class Cycle:
     metadata: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.time_s = np.asarray(self.time_s, dtype=float)
-        self.speed_mps = np.asarray(self.speed_mps, dtype=float)
+        # contiguous and writable (a copy only where they are not, e.g. Parquet's read-only
+        # buffers): numba compiles a kernel once per array layout and flag, so one kind for all
+        self.time_s = np.require(self.time_s, dtype=float, requirements="CW")
+        self.speed_mps = np.require(self.speed_mps, dtype=float, requirements="CW")
         where = self.source or self.name
         if self.time_s.shape != self.speed_mps.shape or self.time_s.ndim != 1:
             raise InputError(f"{where}: time_s and speed_mps must be 1-D arrays of the same length")

@@ -125,7 +125,9 @@ def _battery_table(cfg: VehicleConfig, maps: Path):
     except FileNotFoundError as exc:
         raise InputError(f"vehicle.maps_dir '{cfg.maps_dir}': missing map file {exc.filename}") from exc
     def column(name: str) -> np.ndarray:
-        return np.ascontiguousarray(np.asarray(bt[name], dtype=float))
+        # a copy: pandas' copy-on-write hands out read-only views, and numba compiles every kernel
+        # that takes the powertrain once more for a read-only array (signatures differ)
+        return np.array(bt[name], dtype=float)
 
     bs0, bds = _uniform(column("SoC"), "battery SoC axis")
     return bs0, bds, column("Voc_V"), column("R_discharge_ohm"), column("R_charge_ohm")

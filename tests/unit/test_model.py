@@ -13,7 +13,7 @@ from hevems_cli.cycles import Cycle
 from hevems_cli.errors import InfeasibleCycleError
 from hevems_cli.model import api, powertrain
 from hevems_cli.model.build import RPM, bilinear, build_powertrain
-from hevems_cli.paths import DATA_DIR
+from hevems_cli.paths import CONF_DIR, DATA_DIR
 
 
 @pytest.mark.parametrize(
@@ -214,3 +214,29 @@ def test_battery_table_variant_uses_soc_dependent_voc():
     voc, r = 224.2510986 * 0.5 + 222.360199 * 0.5, 0.363394618 * 0.5 + 0.357095093 * 0.5
     i = (voc - math.sqrt(voc**2 - 4 * r * 10000.0)) / (2 * r)
     assert powertrain.soc_rate(pt_t, 10000.0, 0.75) == pytest.approx(-i / (8.1 * 3600), rel=1e-9)
+
+
+@pytest.mark.parametrize("vehicle", sorted(p.stem for p in (CONF_DIR / "vehicle").glob("*.yaml")))
+def test_every_vehicle_hands_the_kernels_one_kind_of_array(vehicle):
+    """numba compiles a kernel once per argument type, and a read-only array is another type
+    than a writable one: each shipped vehicle's powertrain, and a cycle read from read-only
+    buffers (Parquet, pandas' copy-on-write), must hand over C-contiguous writable float64
+    arrays, or each kernel that takes them compiles a second time (seconds per stage)."""
+    from hevems_cli.configs import compose_typed
+
+    pt = build_powertrain(compose_typed("simulate", [f"vehicle={vehicle}"]).vehicle)
+    arrays = {name: value for name, value in pt._asdict().items() if isinstance(value, np.ndarray)}
+    assert arrays
+    for name, a in arrays.items():
+        assert a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable, (vehicle, name)
+
+
+def test_a_cycle_from_read_only_buffers_holds_writable_arrays():
+    frozen = np.array([0.0, 1.0, 2.0])
+    frozen.setflags(write=False)
+    strided = np.array([5.0, 0.0, 6.0, 0.0, 7.0])[::2]  # a view with a stride: not C-contiguous
+    cyc = Cycle("frozen", frozen, strided)
+    for a in (cyc.time_s, cyc.speed_mps):
+        assert a.flags.writeable and a.flags.c_contiguous
+    assert np.array_equal(cyc.time_s, frozen) and np.array_equal(cyc.speed_mps, strided)
+    assert not frozen.flags.writeable  # the caller's array is left as it was
