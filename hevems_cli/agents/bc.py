@@ -18,7 +18,7 @@ import torch.nn as nn
 from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition
 from hevems_cli.agents.eager_adam import EagerAdam
-from hevems_cli.agents.networks import Actor, saturation_penalty, squash
+from hevems_cli.agents.networks import Actor, clip_grad_norm, saturation_penalty, squash
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import BCConfig
 
@@ -66,7 +66,7 @@ class BC:
         self.opt.zero_grad()
         loss.backward()
         if self.cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.grad_clip)
+            clip_grad_norm(self.actor.parameters(), self.cfg.grad_clip)
         self.opt.step()
         return {"actor_loss": loss.item(), "bc_loss": bc_loss.item()}
 

@@ -18,7 +18,7 @@ import torch.nn as nn
 
 from hevems_cli.agents.base import Transition, linear_epsilon
 from hevems_cli.agents.eager_adam import EagerAdam
-from hevems_cli.agents.networks import QNetwork, soft_update
+from hevems_cli.agents.networks import QNetwork, clip_grad_norm, soft_update
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DQLConfig
@@ -102,7 +102,7 @@ class DQL:
         self.opt.zero_grad()
         loss.backward()
         if c.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.q.parameters(), c.grad_clip)
+            clip_grad_norm(self.q.parameters(), c.grad_clip)
         self.opt.step()
         self.n_updates += 1
         self._update_target()

@@ -15,6 +15,8 @@ equivalence action (-1, 1, 0), under `env.action=power` watts.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 import torch
 import torch.nn as nn
@@ -50,10 +52,26 @@ def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
 
 
 def soft_update(net: nn.Module, target: nn.Module, tau: float) -> None:
-    """target <- target + tau (net - target), parameter by parameter (Polyak averaging)."""
+    """target <- target + tau (net - target), parameter by parameter (Polyak averaging).
+
+    One foreach call: on the CPU it runs the same `lerp_` on each tensor as a loop would (so the
+    same bits), without a Python step per tensor; raises if the two nets' parameter lists differ."""
     with torch.no_grad():
-        for p, tp in zip(net.parameters(), target.parameters(), strict=True):
-            tp.lerp_(p, tau)
+        torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), tau)
+
+
+def clip_grad_norm(params: Iterable[torch.Tensor], max_norm: float) -> None:
+    """`torch.nn.utils.clip_grad_norm_(params, max_norm)` for parameters on one device and dtype
+    (ours: CPU float32): the same operations in the same order (the norm of each gradient, the norm
+    of those, the coefficient min(max_norm / (norm + 1e-6), 1), one multiply), so the same bits
+    (tests/unit/test_agents.py), without its grouping by device and dtype, which was 60 % of the
+    call on these small networks (124 -> 53 us measured, two calls per update)."""
+    with torch.no_grad():
+        grads = [p.grad for p in params if p.grad is not None]
+        if not grads:
+            return
+        total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+        torch._foreach_mul_(grads, torch.clamp(max_norm / (total + 1e-6), max=1.0))
 
 
 class Actor(nn.Module):

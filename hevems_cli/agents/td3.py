@@ -29,7 +29,7 @@ from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition, is_guided, linear_epsilon
 from hevems_cli.agents.eager_adam import EagerAdam
 from hevems_cli.agents.guidance import ExpertGuidance
-from hevems_cli.agents.networks import Actor, Critic, saturation_penalty, soft_update, squash
+from hevems_cli.agents.networks import Actor, Critic, clip_grad_norm, saturation_penalty, soft_update, squash
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount, episode_rows
 from hevems_cli.agents.replay import ReplayBuffer, ReplaySamples
 from hevems_cli.configs.train import CriticLoss, DDPGConfig, NoiseKind
@@ -213,9 +213,9 @@ class TD3:
         self.critic_opt.zero_grad()
         critic_loss.backward()
         if c.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.critic.parameters(), c.grad_clip)
+            clip_grad_norm(self.critic.parameters(), c.grad_clip)
             if self.critic2 is not None:
-                nn.utils.clip_grad_norm_(self.critic2.parameters(), c.grad_clip)
+                clip_grad_norm(self.critic2.parameters(), c.grad_clip)
         self.critic_opt.step()
         self._last_critic_loss = critic_loss.item()
         return td
@@ -234,7 +234,7 @@ class TD3:
         self.actor_opt.zero_grad()
         actor_loss.backward()
         if self.cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.grad_clip)
+            clip_grad_norm(self.actor.parameters(), self.cfg.grad_clip)
         self.actor_opt.step()
         self._last_actor_loss = actor_loss.item()
         return bc_loss

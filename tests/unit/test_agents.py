@@ -305,3 +305,44 @@ def test_a_low_power_sliver_keeps_every_power_requestable_on_a_share_of_the_rang
                                                                             abs=0.05)
     with pytest.raises(HevError, match="low_power_share"):
         DDPGConfig(p_on_min_w=0.0, low_power_share=0.02)
+
+
+def _net_with_grads(seed: int, scale: float):
+    from hevems_cli.agents.networks import mlp
+
+    torch.manual_seed(seed)
+    net = mlp(3, [32, 32], 1)
+    (net(torch.randn(64, 3)) * scale).pow(2).mean().backward()
+    return net
+
+
+@pytest.mark.parametrize("max_norm", [1e-3, 1e6])  # clipped, and left as it is (coefficient 1)
+def test_clip_grad_norm_gives_the_bits_of_torchs(max_norm):
+    from hevems_cli.agents.networks import clip_grad_norm
+
+    ours, theirs = _net_with_grads(3, 50.0), _net_with_grads(3, 50.0)
+    clip_grad_norm(ours.parameters(), max_norm)
+    torch.nn.utils.clip_grad_norm_(theirs.parameters(), max_norm)
+    for a, b in zip(ours.parameters(), theirs.parameters(), strict=True):
+        assert torch.equal(a.grad, b.grad)
+    if max_norm < 1.0:  # it did clip: the total norm is now max_norm
+        total = torch.linalg.vector_norm(torch.cat([p.grad.flatten() for p in ours.parameters()]))
+        assert float(total) == pytest.approx(max_norm, rel=1e-4)
+
+
+def test_soft_update_is_a_lerp_of_each_parameter_and_refuses_another_shape_of_net():
+    import copy
+
+    from hevems_cli.agents.networks import mlp, soft_update
+
+    torch.manual_seed(0)
+    net, target = mlp(3, [8, 8], 1), mlp(3, [8, 8], 1)
+    expected = copy.deepcopy(target)
+    with torch.no_grad():
+        for p, tp in zip(net.parameters(), expected.parameters(), strict=True):
+            tp.lerp_(p, 0.01)
+    soft_update(net, target, 0.01)
+    for a, b in zip(target.parameters(), expected.parameters(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(RuntimeError):
+        soft_update(net, mlp(3, [8], 1), 0.01)
