@@ -64,7 +64,7 @@ def clip_grad_norm(params: Iterable[torch.Tensor], max_norm: float) -> None:
     """`torch.nn.utils.clip_grad_norm_(params, max_norm)` for parameters on one device and dtype
     (ours: CPU float32): the same operations in the same order (the norm of each gradient, the norm
     of those, the coefficient min(max_norm / (norm + 1e-6), 1), one multiply), so the same bits
-    (tests/unit/test_agents.py), without its grouping by device and dtype, which was 60 % of the
+    (tests/unit/test_agents.py), without its grouping by device and dtype, which was 57 % of the
     call on these small networks (124 -> 53 us measured, two calls per update)."""
     with torch.no_grad():
         grads = [p.grad for p in params if p.grad is not None]
