@@ -27,9 +27,7 @@ class SignalledStore:
         self.done: list[str] = []
 
     def log_batch(self, run_id, **_):
-        os.kill(os.getpid(), signal.SIGTERM)
-        for _ in range(10_000):  # bytecode after the signal: where Python runs its handler
-            pass
+        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs before os.kill returns
         self.done.append("log_batch")
 
     def set_terminated(self, run_id, status):
@@ -73,8 +71,6 @@ def test_a_signal_while_the_run_opens_ends_that_run_killed(monkeypatch):
 
     def open_run(*_args):
         os.kill(os.getpid(), signal.SIGTERM)  # the store is creating the run
-        for _ in range(10_000):
-            pass
         return opened
 
     monkeypatch.setattr(stage_module, "_open_run", open_run)
