@@ -3,8 +3,13 @@ its folder's marker (added by tests/conftest.py), so `-m unit` is the fast tier 
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
 import tomllib
 from pathlib import Path
+
+import pytest
 
 TESTS = Path(__file__).resolve().parents[1]
 TIERS = ("unit", "integration")
@@ -31,3 +36,18 @@ def test_tier_markers_are_registered():
 def test_this_test_carries_its_folders_marker_and_not_the_other(request):
     assert request.node.get_closest_marker("unit") is not None
     assert request.node.get_closest_marker("integration") is None
+
+
+def test_make_recipes_write_bytecode_whatever_the_shell_says(tmp_path):
+    """The Makefile unexports PYTHONDONTWRITEBYTECODE: with it set, every `hev` process and test worker
+    of `make test` would compile the package and the test files again (Python's default is to keep
+    them in __pycache__/). A probe target appended to the real Makefile prints what its recipe sees."""
+    make = shutil.which("make")
+    if make is None:
+        pytest.skip("no make on this machine")
+    probe = tmp_path / "probe.mk"
+    probe.write_text('probe:\n\t@echo "[$$PYTHONDONTWRITEBYTECODE]"\n')
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    out = subprocess.run([make, "-s", "--no-print-directory", "-f", "Makefile", "-f", str(probe), "probe"],
+                         cwd=TESTS.parent, env=env, capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
