@@ -50,3 +50,63 @@ def test_a_state_dict_of_either_resumes_in_the_other(fused):
 def test_it_is_a_torch_adam():
     opt = EagerAdam([torch.nn.Parameter(torch.zeros(3))], lr=1e-3)
     assert isinstance(opt, torch.optim.Adam) and opt.defaults["lr"] == 1e-3
+
+
+def _train_groups(cls, steps: int = 30, **options):
+    """Two parameter groups of their own learning rates, one weight that never gets a gradient
+    (torch skips it: no state, no change), and the options under test."""
+    torch.manual_seed(1)
+    net = torch.nn.Sequential(torch.nn.Linear(4, 8), torch.nn.Tanh(), torch.nn.Linear(8, 1))
+    frozen = torch.nn.Parameter(torch.randn(3))
+    opt = cls([{"params": [*net[0].parameters(), frozen], "lr": 1e-2}, {"params": net[2].parameters()}],
+              lr=2e-3, fused=True, **options)
+    x, y = torch.randn(32, 4), torch.randn(32, 1)
+    for _ in range(steps):
+        opt.zero_grad()
+        ((net(x) - y) ** 2).mean().backward()
+        opt.step()
+    return [p.detach().clone() for p in [*net.parameters(), frozen]], opt.state_dict()
+
+
+@pytest.mark.parametrize("options", [{}, {"weight_decay": 0.05}, {"maximize": True}, {"amsgrad": True},
+                                     {"betas": (0.8, 0.95), "eps": 1e-6}, {"decoupled_weight_decay": True,
+                                                                           "weight_decay": 0.1}])
+def test_groups_options_and_a_weight_without_gradient_match_torch_adam(options):
+    assert _same(_train_groups(EagerAdam, **options), _train_groups(torch.optim.Adam, **options))
+
+
+def test_after_the_first_step_the_fused_kernel_is_called_directly(monkeypatch):
+    """torch's path (`torch.optim.adam._fused_adam`) is taken once, to create the state; later steps
+    call the kernel themselves, and still match torch.optim.Adam (the tests above)."""
+    import torch.optim.adam as torch_adam
+
+    through_torch = []
+    real = torch_adam._fused_adam
+    monkeypatch.setattr(torch_adam, "_fused_adam", lambda *a, **k: (through_torch.append(1), real(*a, **k)))
+    _train(EagerAdam, True, steps=10)
+    assert len(through_torch) == 1
+    through_torch.clear()
+    _train(torch.optim.Adam, True, steps=10)
+    assert len(through_torch) == 10
+
+
+def test_step_hooks_run_as_under_torch_adam():
+    """The step hooks of the instance and the global ones run once a step, pre before post."""
+    from torch.optim.optimizer import register_optimizer_step_pre_hook
+
+    def calls(cls) -> list[str]:
+        seen: list[str] = []
+        param = torch.nn.Parameter(torch.ones(2))
+        opt = cls([param], lr=0.1, fused=True)
+        opt.register_step_pre_hook(lambda o, a, k: seen.append("pre"))
+        opt.register_step_post_hook(lambda o, a, k: seen.append("post"))
+        handle = register_optimizer_step_pre_hook(lambda o, a, k: seen.append("global"))
+        try:
+            for _ in range(2):
+                param.grad = torch.ones(2)
+                opt.step()
+        finally:
+            handle.remove()
+        return seen
+
+    assert calls(EagerAdam) == calls(torch.optim.Adam) == ["global", "pre", "post"] * 2
