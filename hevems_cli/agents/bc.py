@@ -18,7 +18,7 @@ import torch.nn as nn
 from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition
 from hevems_cli.agents.eager_adam import EagerAdam
-from hevems_cli.agents.networks import Actor, clip_grad_norm, saturation_penalty, squash
+from hevems_cli.agents.networks import Actor, clip_grad_norm, parameter_list, saturation_penalty, squash
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import BCConfig
 
@@ -31,7 +31,8 @@ class BC:
         self.equivalence = bool(equivalence)
         self.amap = a = ActionMap.for_agent(cfg, pe_max_w, equivalence)  # as td3.TD3's
         self.actor = Actor(obs_dim, list(cfg.hidden), a.low, a.high, a.p_on)
-        self.opt = EagerAdam(self.actor.parameters(), lr=cfg.lr_actor)
+        self.actor_params = parameter_list(self.actor)  # taken once, as the optimiser takes its own
+        self.opt = EagerAdam(self.actor_params, lr=cfg.lr_actor)
         self.replay = ReplayBuffer(obs_dim, cfg.memory_size)
 
     def greedy_unit(self, obs: np.ndarray) -> np.ndarray:
@@ -66,7 +67,7 @@ class BC:
         self.opt.zero_grad()
         loss.backward()
         if self.cfg.grad_clip > 0:
-            clip_grad_norm(self.actor.parameters(), self.cfg.grad_clip)
+            clip_grad_norm(self.actor_params, self.cfg.grad_clip)
         self.opt.step()
         return {"actor_loss": loss.item(), "bc_loss": bc_loss.item()}
 

@@ -18,7 +18,7 @@ import torch.nn as nn
 
 from hevems_cli.agents.base import Transition, linear_epsilon
 from hevems_cli.agents.eager_adam import EagerAdam
-from hevems_cli.agents.networks import QNetwork, clip_grad_norm, soft_update
+from hevems_cli.agents.networks import QNetwork, clip_grad_norm, parameter_list, soft_update
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount
 from hevems_cli.agents.replay import ReplayBuffer
 from hevems_cli.configs.train import DQLConfig
@@ -41,7 +41,9 @@ class DQL:
             self.levels = np.linspace(0.0, pe_max_w, cfg.n_actions)
         self.q = QNetwork(obs_dim, list(cfg.hidden), self.levels)
         self.q_target = copy.deepcopy(self.q)
-        self.opt = EagerAdam(self.q.parameters(), lr=cfg.lr_critic, fused=True)
+        # taken once, as the optimiser takes its own: the nets are only loaded in place
+        self.q_params, self.q_target_params = parameter_list(self.q), parameter_list(self.q_target)
+        self.opt = EagerAdam(self.q_params, lr=cfg.lr_critic, fused=True)
         self.n_updates = 0
         self.replay = ReplayBuffer(obs_dim, cfg.memory_size, 0, cfg.prioritized, cfg.per_alpha, cfg.per_eps)
         self.window = NStepWindow(cfg.n_step, cfg.gamma, num_envs) if cfg.n_step > 1 else None
@@ -102,7 +104,7 @@ class DQL:
         self.opt.zero_grad()
         loss.backward()
         if c.grad_clip > 0:
-            clip_grad_norm(self.q.parameters(), c.grad_clip)
+            clip_grad_norm(self.q_params, c.grad_clip)
         self.opt.step()
         self.n_updates += 1
         self._update_target()
@@ -117,7 +119,7 @@ class DQL:
                 with torch.no_grad():
                     self.q_target.load_state_dict(self.q.state_dict())
         else:
-            soft_update(self.q, self.q_target, c.tau)
+            soft_update(self.q_params, self.q_target_params, c.tau)
 
     def state(self) -> dict:
         return {"q": self.q.state_dict(), "q_target": self.q_target.state_dict(), "opt": self.opt.state_dict(),

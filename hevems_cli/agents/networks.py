@@ -15,7 +15,7 @@ equivalence action (-1, 1, 0), under `env.action=power` watts.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import torch
@@ -51,13 +51,23 @@ def mlp(n_in: int, hidden: list[int], n_out: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def soft_update(net: nn.Module, target: nn.Module, tau: float) -> None:
-    """target <- target + tau (net - target), parameter by parameter (Polyak averaging).
+def soft_update(params: Sequence[torch.Tensor], target: Sequence[torch.Tensor], tau: float) -> None:
+    """target <- target + tau (params - target), tensor by tensor (Polyak averaging), for the
+    parameter lists of a net and of its target (`list(net.parameters())`).
 
     One foreach call: on the CPU it runs the same `lerp_` on each tensor as a loop would (so the
-    same bits), without a Python step per tensor; raises if the two nets' parameter lists differ."""
+    same bits), without a Python step per tensor; raises if the two lists differ in length or
+    shapes. The agents take the lists once, as their optimisers take theirs (the modules are only
+    ever loaded in place): walking a 32x32 critic's module tree for them was two thirds of the call
+    (48 -> 15 us measured)."""
     with torch.no_grad():
-        torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), tau)
+        torch._foreach_lerp_(target, params, tau)
+
+
+def parameter_list(net: nn.Module | None) -> list[torch.Tensor]:
+    """The net's parameters in `parameters()` order, as `soft_update` and `clip_grad_norm` take them
+    (none for an absent net)."""
+    return [] if net is None else list(net.parameters())
 
 
 def clip_grad_norm(params: Iterable[torch.Tensor], max_norm: float) -> None:
@@ -65,7 +75,8 @@ def clip_grad_norm(params: Iterable[torch.Tensor], max_norm: float) -> None:
     (ours: CPU float32): the same operations in the same order (the norm of each gradient, the norm
     of those, the coefficient min(max_norm / (norm + 1e-6), 1), one multiply), so the same bits
     (tests/unit/test_agents.py), without its grouping by device and dtype, which was 57 % of the
-    call on these small networks (124 -> 53 us measured, two calls per update)."""
+    call on these small networks (124 -> 53 us measured, two calls per update; 92 -> 63 us more
+    with the agents' parameter lists taken once rather than a `parameters()` walk a call)."""
     with torch.no_grad():
         grads = [p.grad for p in params if p.grad is not None]
         if not grads:

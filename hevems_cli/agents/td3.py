@@ -29,7 +29,15 @@ from hevems_cli.agents.action_map import ActionMap
 from hevems_cli.agents.base import Transition, is_guided, linear_epsilon
 from hevems_cli.agents.eager_adam import EagerAdam
 from hevems_cli.agents.guidance import ExpertGuidance
-from hevems_cli.agents.networks import Actor, Critic, clip_grad_norm, saturation_penalty, soft_update, squash
+from hevems_cli.agents.networks import (
+    Actor,
+    Critic,
+    clip_grad_norm,
+    parameter_list,
+    saturation_penalty,
+    soft_update,
+    squash,
+)
 from hevems_cli.agents.nstep import NStepWindow, bootstrap_discount, episode_rows
 from hevems_cli.agents.replay import ReplayBuffer, ReplaySamples
 from hevems_cli.configs.train import CriticLoss, DDPGConfig, NoiseKind
@@ -59,9 +67,15 @@ class TD3:
         # TD3's second critic (agent.twin_critics): the target is the smaller of the two
         self.critic2 = Critic(obs_dim, list(cfg.hidden)) if cfg.twin_critics else None
         self.critic2_target = copy.deepcopy(self.critic2) if cfg.twin_critics else None
-        critics = [*self.critic.parameters(), *(self.critic2.parameters() if cfg.twin_critics else [])]
-        self.actor_opt = EagerAdam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
-        self.critic_opt = EagerAdam(critics, lr=cfg.lr_critic, fused=True)
+        # parameter lists taken once, as the optimisers take theirs: the nets are only loaded in place
+        self.actor_params, self.critic_params = parameter_list(self.actor), parameter_list(self.critic)
+        self.critic2_params = parameter_list(self.critic2)
+        self.soft_targets = [(self.actor_params, parameter_list(self.actor_target)),
+                             (self.critic_params, parameter_list(self.critic_target))]
+        if cfg.twin_critics:
+            self.soft_targets.append((self.critic2_params, parameter_list(self.critic2_target)))
+        self.actor_opt = EagerAdam(self.actor_params, lr=cfg.lr_actor, fused=True)
+        self.critic_opt = EagerAdam(self.critic_params + self.critic2_params, lr=cfg.lr_critic, fused=True)
         self.guide = ExpertGuidance(cfg, a) if is_guided(cfg) else None
         self.n_updates = 0
         self._last_actor_loss = 0.0
@@ -185,10 +199,8 @@ class TD3:
         bc_loss = 0.0
         if self.n_updates % c.policy_delay == 0:  # TD3's delayed actor (DDPG: every update)
             bc_loss = self._actor_step(obs, batch, progress)
-            soft_update(self.actor, self.actor_target, c.tau)
-            soft_update(self.critic, self.critic_target, c.tau)
-            if self.critic2 is not None:
-                soft_update(self.critic2, self.critic2_target, c.tau)
+            for params, target in self.soft_targets:
+                soft_update(params, target, c.tau)
         self.replay.update_priorities(batch.rows, td.detach().numpy())
         return {"critic_loss": self._last_critic_loss, "actor_loss": self._last_actor_loss, "bc_loss": bc_loss}
 
@@ -213,9 +225,9 @@ class TD3:
         self.critic_opt.zero_grad()
         critic_loss.backward()
         if c.grad_clip > 0:
-            clip_grad_norm(self.critic.parameters(), c.grad_clip)
+            clip_grad_norm(self.critic_params, c.grad_clip)
             if self.critic2 is not None:
-                clip_grad_norm(self.critic2.parameters(), c.grad_clip)
+                clip_grad_norm(self.critic2_params, c.grad_clip)
         self.critic_opt.step()
         self._last_critic_loss = critic_loss.item()
         return td
@@ -234,7 +246,7 @@ class TD3:
         self.actor_opt.zero_grad()
         actor_loss.backward()
         if self.cfg.grad_clip > 0:
-            clip_grad_norm(self.actor.parameters(), self.cfg.grad_clip)
+            clip_grad_norm(self.actor_params, self.cfg.grad_clip)
         self.actor_opt.step()
         self._last_actor_loss = actor_loss.item()
         return bc_loss

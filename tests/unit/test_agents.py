@@ -341,8 +341,8 @@ def test_soft_update_is_a_lerp_of_each_parameter_and_refuses_another_shape_of_ne
     with torch.no_grad():
         for p, tp in zip(net.parameters(), expected.parameters(), strict=True):
             tp.lerp_(p, 0.01)
-    soft_update(net, target, 0.01)
+    soft_update(list(net.parameters()), list(target.parameters()), 0.01)
     for a, b in zip(target.parameters(), expected.parameters(), strict=True):
         assert torch.equal(a, b)
     with pytest.raises(RuntimeError):
-        soft_update(net, mlp(3, [8], 1), 0.01)
+        soft_update(list(net.parameters()), list(mlp(3, [8], 1).parameters()), 0.01)
