@@ -51,6 +51,11 @@ def td_loss(td: torch.Tensor, w: torch.Tensor, kind: CriticLoss = CriticLoss.mse
     return (w * td.pow(2)).mean()
 
 
+def _requires_grad(params: list[torch.Tensor], flag: bool) -> None:
+    for p in params:
+        p.requires_grad_(flag)
+
+
 class TD3:
     """Networks, targets, optimisers, replay and noise state of one DDPG / TD3 / ddpg_expert agent."""
 
@@ -233,7 +238,18 @@ class TD3:
         return td
 
     def _actor_step(self, obs: torch.Tensor, batch: ReplaySamples, progress: float) -> float:
-        """One actor step; returns the behaviour-cloning loss for the curve (0 without guidance)."""
+        """One actor step; returns the behaviour-cloning loss for the curve (0 without guidance).
+
+        The critic is frozen meanwhile (as Spinning Up's DDPG): its weights' gradients would be
+        computed and thrown away (the critic step sets them to None first); the actor's, through the
+        critic's input, are the same operations either way."""
+        _requires_grad(self.critic_params, False)
+        try:
+            return self._actor_update(obs, batch, progress)
+        finally:
+            _requires_grad(self.critic_params, True)
+
+    def _actor_update(self, obs: torch.Tensor, batch: ReplaySamples, progress: float) -> float:
         pre = self.actor.net(obs).squeeze(-1)
         pi = squash(pre)
         # saturation guard: beyond |pre| = SATURATION the action is at its bound with no gradient left

@@ -79,6 +79,32 @@ def test_critic_loss_is_the_chosen_function_of_the_td_error(loss):
     assert info["critic_loss"] == pytest.approx(expect, rel=1e-5)
 
 
+@pytest.mark.parametrize("guided", [False, True])
+def test_the_actor_step_leaves_the_critics_gradients_and_flags_as_the_critic_step_left_them(guided):
+    """The critic is frozen during the actor step: after an update its `.grad`s are still those of
+    the critic loss (not the actor's loss added to them) and every critic weight requires grad again."""
+    cfg = (DDPGExpertConfig if guided else DDPGConfig)(hidden=[8], batch_size=16, learning_starts=16)
+    agent = make_agent(cfg, 3, 22000.0, 1)
+    rng = np.random.default_rng(0)
+    n = 32
+    agent.replay.add(rng.normal(size=(n, 3)), rng.uniform(-1, 1, n), -rng.random(n), rng.normal(size=(n, 3)),
+                     np.zeros(n), rng.uniform(-1, 1, n))
+    after_critic_step = []
+    critic_step = agent._critic_step
+
+    def spy(*args):
+        td = critic_step(*args)
+        after_critic_step[:] = [p.grad.clone() for p in agent.critic.parameters()]
+        return td
+
+    agent._critic_step = spy
+    before = [p.detach().clone() for p in agent.actor.parameters()]
+    agent.update(rng, 0.5)
+    assert not all(torch.equal(a, b) for a, b in zip(before, agent.actor.parameters(), strict=True))  # it did step
+    for p, g in zip(agent.critic.parameters(), after_critic_step, strict=True):
+        assert p.requires_grad and torch.equal(p.grad, g)
+
+
 def test_ddpg_td3_and_ddpg_expert_are_settings_of_one_algorithm():
     """One class behind agent=ddpg and agent=ddpg_expert; TD3 is ddpg's switches; only the
     expert-guided agents (`is_guided`, one place) carry the expert guidance."""
