@@ -11,5 +11,6 @@ silently. A probe that needed to patch private code left the repository with its
 - `eps_mixing`: one set of them (more epsilon-mixing of DP's actions);
 - `signal_argmin`, `signal_shape`: the exact step optimum of a training signal, scored by `hev eval`;
 - `regen_fraction`: the share of kinetic energy a stop returns to the battery;
-- `startup_ab`: whole-process seconds of `hev dp cycle=udds` for several source trees, taking turns.
+- `startup_ab`: whole-process seconds of `hev dp cycle=udds` for several source trees, taking turns;
+- `update_ab`: CPU microseconds per gradient update of each agent for several source trees, taking turns.
 """

@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from hevems_dev.probes._turns import take_turns, turns_and_trees
+
 HEV = str(Path(sys.executable).with_name("hev"))
 
 
@@ -67,14 +69,9 @@ def main(argv: list[str]) -> None:
     given = [a.split("=", 1)[1].split() for a in argv if a.startswith("--command=")]
     command = given[-1] if given else DEFAULT_COMMAND
     argv = [a for a in argv if not a.startswith("--command=")]
-    repeats, trees = int(argv[0]), dict(a.split("=", 1) for a in argv[1:])
-    load0 = os.getloadavg()
-    runs: dict[str, list[tuple[float, float]]] = {label: [] for label in trees}
-    for _ in range(repeats):
-        for label, tree in trees.items():
-            runs[label].append(_run(tree, extra, command))
-    print(f"hev {' '.join(command)} {' '.join(extra)}: {repeats} repeats taking turns, load average "
-          f"{load0[0]:.2f} before, {os.getloadavg()[0]:.2f} after")
+    repeats, trees = turns_and_trees(argv)
+    runs, load = take_turns(trees, repeats, lambda tree: _run(tree, extra, command))
+    print(f"hev {' '.join(command)} {' '.join(extra)}: {repeats} repeats taking turns, {load}")
     print(f"  {'tree':<30} {'wall s median [min, max]':>26} {'CPU s median [min]':>20}")
     for label, rs in runs.items():
         w, c = [r[0] for r in rs], [r[1] for r in rs]

@@ -27,6 +27,7 @@ from hevems_dev.probes import (
     signal_argmin,
     signal_shape,
     startup_ab,
+    update_ab,
 )
 
 REPO = Path(__file__).resolve().parents[3]
@@ -181,3 +182,20 @@ def test_startup_ab_times_each_tree(capsys):
     (row,) = [ln.split() for ln in out.splitlines() if ln.strip().startswith("here")]
     wall, cpu = float(row[1]), float(row[4])
     assert 0 < cpu and 0 < wall < 120
+
+
+# ---- update_ab -----------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_update_ab_times_each_agent_and_compares_turn_by_turn(capsys):
+    update_ab.main(["1", f"here={REPO}", f"again={REPO}", "--updates=5"])
+    out = capsys.readouterr().out
+    assert out.startswith("5 updates of each agent, 1 turn(s)")
+    rows = {ln.split("|")[1].strip(): [c.strip() for c in ln.split("|")[2:-1]] for ln in out.splitlines()
+            if ln.startswith("| ") and not ln.startswith("| agent")}
+    assert set(rows) == set(update_ab.AGENTS)
+    for here, again, ratio in rows.values():
+        us = float(here.replace(",", ""))
+        assert us > 0 and float(again.replace(",", "")) > 0
+        lo, hi = (float(x) for x in ratio.split("[")[1].rstrip("]").split(","))
+        assert lo == hi == float(ratio.split()[0])  # one turn: one ratio
