@@ -14,11 +14,11 @@ bit-identical to torch.optim.Adam's (tests/unit/test_eager_adam.py). Should a to
 The agents' case, the fused kernel on CPU tensors of one dtype, once every state exists, goes
 straight to that kernel: `torch._foreach_add_` on the steps, then `torch._fused_adam_`, with the
 arguments `torch.optim.adam._fused_adam` hands it. torch's way there (grouping the tensors by device
-and dtype, the dispatch decorators, the lazy-state checks) took about 100 us a step for a 32x32
-network, where the kernel takes 15 us; a DDPG update makes two steps. Anything else (the first
-step, amsgrad, a tensor lr, AdamW's decoupled decay, a grad scaler, another device) takes torch's
-own path. `zero_grad(set_to_none=True)` sets each `.grad` to None, as torch's does; it and `step`
-run without torch's `record_function` spans (seen only by torch.profiler, and 20-25 us a call),
+and dtype, the dispatch decorators, the lazy-state checks, the profiler spans) made a `step` and a
+`zero_grad` on a 32x32 network take 130 us, now 66 (medians of 7 repeats of 4000 calls); a DDPG
+update makes two of each. Anything else (the first step, amsgrad, a tensor lr, AdamW's decoupled
+decay, a grad scaler, another device) takes torch's own path. `zero_grad(set_to_none=True)` sets each `.grad` to None, as torch's does; it and `step`
+run without torch's `record_function` spans (seen only by torch.profiler; about 25 us of a step),
 and `step` takes torch's wrapper, span and step hooks, whenever a step hook is registered.
 """
 
