@@ -6,8 +6,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # Python's default: each module is compiled once and kept in __pycache__/. A shell that sets
 # PYTHONDONTWRITEBYTECODE (this project's sandboxes do) makes every `hev` process and every test
-# worker compile the package and the test files again: about 0.5 CPU-s a process, ~150 processes
-# in `make test`
+# worker compile the package and the test files again (measured: 0.25 CPU-s for a fresh process
+# that imports the stages, 2-3.5 CPU-s for a worker's test collection)
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: install demo test test-fast lint bench reproduce reproduce-quick clean wheel docs docs-check

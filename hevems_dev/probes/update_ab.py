@@ -8,7 +8,8 @@ runs one process per tree, in the order given. The process builds each agent fro
 defaults (TD3: DDPG with twin critics, a delayed actor and target smoothing), fills a 20,000-row
 replay with seeded random rows, makes 50 untimed updates and then N timed ones (default 1000),
 timed as process CPU on one torch thread. It needs only `make_agent` and the agent schemas, so
-older trees run it too.
+older trees run it too; that is why it does not call `hev bench train`'s `bench_updates`, whose
+replay it fills alike but which times wall seconds, has no TD3 row, and may change with the tree.
 
 The table gives each tree's median and, against the first tree, the median [min, max] of the ratios
 turn by turn. The machine's speed drifts between turns more than within one.
