@@ -17,6 +17,7 @@ trip as a `Cycle` is `hevems_cli.cycles.load_trip` (cycles depends on this modul
 from __future__ import annotations
 
 import difflib
+import functools
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -157,12 +158,22 @@ def load_trip_frame(catalog_dir: str | Path, trip_id: str) -> pd.DataFrame:
 
 
 def named_trips() -> dict[str, dict]:
-    """conf/cycle/*.yaml entries that name a catalog trip (cycle1, cycle2): name -> their fields."""
+    """conf/cycle/*.yaml entries that name a catalog trip (cycle1, cycle2): name -> their fields (a
+    copy the caller may change)."""
+    files = tuple((str(f), (st := f.stat()).st_mtime_ns, st.st_size)
+                  for f in sorted((CONF_DIR / "cycle").glob("*.yaml")))
+    return {name: dict(node) for name, node in _named_trips(files).items()}
+
+
+@functools.lru_cache(maxsize=4)
+def _named_trips(files: tuple[tuple[str, int, int], ...]) -> dict[str, dict]:
+    # read once per set of file versions: `resolve_cycle` asks for every trip it resolves (an SDP
+    # driver model of 30 trips parsed the 16 YAML files 30 times)
     out = {}
-    for f in sorted((CONF_DIR / "cycle").glob("*.yaml")):
-        node = OmegaConf.to_container(OmegaConf.load(f))
+    for path, _mtime_ns, _size in files:
+        node = OmegaConf.to_container(OmegaConf.load(path))
         if isinstance(node, dict) and node.get("kind") == "catalog" and node.get("trip_id"):
-            out[f.stem] = node
+            out[Path(path).stem] = node
     return out
 
 

@@ -42,14 +42,25 @@ def stage_argv(argv: list[str]) -> tuple[str, list[str]] | None:
     return argv[0], _eval_args(args) if argv[0] == "eval" else args
 
 
+def _run_stage(stage: str, args: list[str]) -> None:
+    """`run_hydra`, the cyclic collector paused until the stage is about to run (hevems_cli/gc_start.py)."""
+    from hevems_cli import gc_start
+
+    gc_start.pause()
+    try:
+        from hevems_pipelines.runner import run_hydra  # lazy: see the module docstring
+
+        run_hydra(stage, args)
+    finally:
+        gc_start.resume()
+
+
 class _Hev(typer.Typer):
     def __call__(self, *args, **kwargs):
         stage = None if args or kwargs else stage_argv(sys.argv[1:])
         if stage is None:
             return super().__call__(*args, **kwargs)
-        from hevems_pipelines.runner import run_hydra  # lazy: see the module docstring
-
-        run_hydra(*stage)
+        _run_stage(*stage)
         sys.exit(0)
 
 
@@ -78,9 +89,7 @@ def _options(version: bool = typer.Option(False, "--version", is_eager=True, cal
 
 def _stage(name: str, help_text: str):
     def command(ctx: typer.Context) -> None:
-        from hevems_pipelines.runner import run_hydra  # lazy: see the module docstring
-
-        run_hydra(name, list(ctx.args))
+        _run_stage(name, list(ctx.args))
 
     command.__doc__ = help_text
     app.command(name, context_settings=HYDRA_ARGS, help=help_text)(command)
@@ -97,9 +106,7 @@ _stage("train", "Train DDPG, expert-guided DDPG or DQL (Hydra sweeps with -m).")
 @app.command("eval", context_settings=HYDRA_ARGS,
              help="Evaluate trained policies, DP and the rule baseline on CYCLE; figures and Table 3.")
 def eval_(ctx: typer.Context) -> None:
-    from hevems_pipelines.runner import run_hydra  # lazy: see the module docstring
-
-    run_hydra("eval", _eval_args(list(ctx.args)))
+    _run_stage("eval", _eval_args(list(ctx.args)))
 
 
 cycles_app = typer.Typer(help="List and inspect the shipped and ingested cycles.", invoke_without_command=True)

@@ -30,7 +30,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from hevems_cli import interrupts, tracking
+from hevems_cli import gc_start, interrupts, tracking
 from hevems_cli.configs import register_configs
 from hevems_cli.errors import HevError, StageInterrupted
 from hevems_cli.io import write_json_atomic
@@ -90,8 +90,23 @@ class StageTask:
     def __init__(self, stage: str, typed=None):
         self.stage = stage
         self.typed = typed  # the typed config `run_single` made already (None: type the job's cfg)
+        self.made_in_pid = os.getpid()
+
+    def __setstate__(self, state: dict) -> None:
+        # unpickled in a launcher's job process (joblib's workers, submitit's), before the job
+        # imports the stage's libraries: the collector pauses there too, until `_run` settles it
+        # (not for a copy in the process that made the task, whose collector has settled)
+        if state.get("made_in_pid") != os.getpid():
+            gc_start.pause()
+        self.__dict__.update(state)
 
     def __call__(self, cfg: DictConfig):
+        try:
+            return self._job(cfg)
+        finally:
+            gc_start.resume()  # a job that ended before `_run` settled the collector
+
+    def _job(self, cfg: DictConfig):
         hc = HydraConfig.get()
         multirun = hc.mode == RunMode.MULTIRUN
         out_dir = Path(hc.runtime.output_dir)
@@ -121,6 +136,7 @@ class StageTask:
         module = importlib.import_module(f"hevems_pipelines.{self.stage}")
         t0 = time.perf_counter()
         with tracking.stage_run(self.stage, cfg, out_dir, sweep_dir) as run:
+            gc_start.settle()  # the stage's module and its run's store are loaded (hevems_cli/gc_start.py)
             summary = dict(module.run(typed, out_dir, run))
             summary.setdefault("wall_s", time.perf_counter() - t0)
             summary["mlflow_run_id"] = run.run_id
@@ -322,6 +338,7 @@ def run_hydra(stage: str, args: list[str]) -> None:
             _fail(stage, f"config: {_one_line(exc)}")
         typed = [validate_overrides(stage, variant, multirun) for variant in variants]
         check_tracking(stage, typed[0])
+    gc_start.settle()  # the launcher's process: its jobs settle their own (StageTask._run)
     sys.argv = [f"hev {stage}", *args]
     SweepOutcome.failed = None
     main = hydra.main(config_path=str(CONF_DIR), config_name=stage, version_base="1.3")(StageTask(stage))

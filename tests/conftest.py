@@ -17,6 +17,7 @@ its tests start through `HEV_FAST` from a zygote (tests/integration/conftest.py,
 
 from __future__ import annotations
 
+import gc
 import os
 import shutil
 from pathlib import Path
@@ -48,6 +49,15 @@ def pytest_sessionstart(session):
 
     reporter = config.pluginmanager.get_plugin("terminalreporter")
     warm_up(log=reporter.write_line if reporter is not None else print)
+
+
+def pytest_collection_finish(session):
+    """The collected test modules and what they imported (torch, pandas, MLflow...) are frozen out of
+    the cyclic collector's sight, as `hev` does after its start-up (hevems_cli/gc_start.py): else
+    every full collection of a worker scans that heap again (measured in a heap of 420,000 objects:
+    the collector took 26 ms of a 127 ms Hydra composition, 6 ms with the heap frozen)."""
+    gc.collect()
+    gc.freeze()
 
 
 def _long(item) -> bool:

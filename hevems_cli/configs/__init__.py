@@ -16,6 +16,19 @@ STAGES = ("simulate", "ingest", "dp", "sdp", "train", "eval", "validate")
 _registered: set[str] = set()
 
 
+def _config_store_copy(store: ConfigStore, memo: dict) -> ConfigStore:
+    """A deep copy of the ConfigStore singleton is the singleton. Hydra copies its config repository at
+    the start of every composition (`CachingConfigRepository`, so that setting up the search path leaves
+    the original alone), and with it the store and every schema in it: 40 of a 140 ms composition
+    with every stage's schema stored (measured; 28 % of each `hev` run's composition, of each of
+    `compose_typed`'s). Nothing changes the store during a composition (`ConfigStore.load` hands
+    out a copy of the node it holds), and the config sources Hydra makes afresh use the singleton."""
+    return store
+
+
+ConfigStore.__deepcopy__ = _config_store_copy
+
+
 def register_configs(stages: tuple[str, ...] = STAGES) -> None:
     """Store the schemas of `stages` (default: all). A single run stores only its own stage's:
     each schema costs 15-40 ms to import and store (OmegaConf.structured), of a ~1.5 s `hev dp`."""

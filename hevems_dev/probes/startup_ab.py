@@ -4,8 +4,9 @@
 
     python -m hevems_dev.probes.startup_ab REPEATS [--command="STAGE ARGS"] LABEL=TREE [LABEL=TREE ...] [-- extra overrides]
 
-TREE is a source tree put first on PYTHONPATH (e.g. `git archive COMMIT | tar -x -C DIR`, its
-numba cache warmed by one run first: the first run of a fresh tree compiles the kernels). Each run
+TREE is a source tree put first on PYTHONPATH, its `pipelines/` as `hevems_pipelines`
+(`_turns.tree_pythonpath`; e.g. `git archive COMMIT | tar -x -C DIR`, its numba cache warmed by one
+run first: the first run of a fresh tree compiles the kernels). Each run
 is in a new empty folder (its own ./mlflow.db and DP cache); after a background-tracked run this
 waits, uncounted, until the recorder has logged it, so that it does not load the next run. CPU is
 the child's user + sys (`os.wait4`), which the machine's load inflates less than the wall.
@@ -24,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hevems_dev.probes._turns import take_turns, turns_and_trees
+from hevems_dev.probes._turns import take_turns, tree_pythonpath, turns_and_trees
 
 HEV = str(Path(sys.executable).with_name("hev"))
 
@@ -46,7 +47,7 @@ DEFAULT_COMMAND = ["dp", "cycle=udds"]
 
 def _run(tree: str, extra: list[str], command: list[str] = DEFAULT_COMMAND) -> tuple[float, float]:
     folder = tempfile.mkdtemp(prefix="hev-startup-")
-    env = dict(os.environ, PYTHONPATH=tree, HEV_NO_PROGRESS="1")
+    env = dict(os.environ, PYTHONPATH=tree_pythonpath(tree), HEV_NO_PROGRESS="1")
     env.pop("MLFLOW_TRACKING_URI", None)
     t0 = time.perf_counter()
     proc = subprocess.Popen([HEV, *command, *extra], cwd=folder, env=env,

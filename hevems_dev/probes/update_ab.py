@@ -3,7 +3,8 @@
 
     python -m hevems_dev.probes.update_ab TURNS LABEL=TREE [LABEL=TREE ...] [--updates=N]
 
-TREE is a source tree put first on PYTHONPATH (e.g. `git archive COMMIT | tar -x -C DIR`). Each turn
+TREE is a source tree put first on PYTHONPATH, its `pipelines/` as `hevems_pipelines`
+(`_turns.tree_pythonpath`; e.g. `git archive COMMIT | tar -x -C DIR`). Each turn
 runs one process per tree, in the order given. The process builds each agent from its schema's
 defaults (TD3: DDPG with twin critics, a delayed actor and target smoothing), fills a 20,000-row
 replay with seeded random rows, makes 50 untimed updates and then N timed ones (default 1000),
@@ -23,7 +24,7 @@ import statistics
 import subprocess
 import sys
 
-from hevems_dev.probes._turns import take_turns, turns_and_trees
+from hevems_dev.probes._turns import take_turns, tree_pythonpath, turns_and_trees
 
 AGENTS = ("ddpg", "ddpg_expert", "dql", "td3")
 
@@ -54,7 +55,7 @@ print(json.dumps(out))
 
 
 def _turn(tree: str, n_updates: int) -> dict[str, float]:
-    env = dict(os.environ, PYTHONPATH=tree)
+    env = dict(os.environ, PYTHONPATH=tree_pythonpath(tree))
     res = subprocess.run([sys.executable, "-c", CHILD, str(n_updates), ",".join(AGENTS)], cwd=tree, env=env,
                          capture_output=True, text=True)
     if res.returncode != 0:

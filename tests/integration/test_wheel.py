@@ -88,7 +88,20 @@ def venv(wheel, tmp_path_factory) -> Path:
     (fresh_site / "_hevems_test_deps.pth").write_text(f"{deps}\n")
     _run([root / "bin" / "python", "-m", "pip", "install", "--no-deps", "--no-index", "-q", wheel], root,
          _clean_env())
+    _seed_numba_cache(fresh_site)
     return root / "bin"
+
+
+def _seed_numba_cache(site_dir: Path) -> None:
+    """The checkout's compiled kernels, beside the installed sources. numba keys an index by the
+    sha256 of its source file and an entry by the kernel's bytecode and signature, never by the
+    path (numba 0.59+), so the installed copy loads them as it would its own and `hev dp` below
+    does not compile every kernel again (30 CPU-s; the warm-up and every DP test compile the
+    same sources). An index whose source differs from the wheel's is ignored by numba."""
+    for index in (ROOT / "hevems_cli").rglob("__pycache__/*.nb[ic]"):
+        to = site_dir / index.relative_to(ROOT)
+        to.parent.mkdir(exist_ok=True)
+        shutil.copyfile(index, to)
 
 
 def _checkout_files(folder: Path) -> dict[str, str]:
@@ -110,6 +123,15 @@ def test_wheel_carries_conf_and_data(wheel):
     # sweeper of `hydra/sweeper=optuna`) and no hydra_plugins/__init__.py, which would hide the others
     plugins = {n.split("/")[1] for n in names if n.startswith("hydra_plugins/")}
     assert plugins == {"hev_optuna_sweeper"} and "hydra_plugins/__init__.py" not in names, plugins
+
+
+def test_wheel_carries_every_module_of_the_product(wheel):
+    """Every source file of the package and the stage layer, so that the installed copy runs what the
+    checkout runs (the kernels' compile included: `_seed_numba_cache` leaves it to the checkout)."""
+    names = set(zipfile.ZipFile(wheel).namelist())
+    sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "hevems_cli").rglob("*.py")}
+    stages = {f"hevems_pipelines/{p.name}" for p in (ROOT / "pipelines").glob("*.py")}
+    assert sources and stages and not (sources | stages) - names, sorted((sources | stages) - names)
 
 
 def test_wheel_holds_the_product_not_the_lab(wheel):

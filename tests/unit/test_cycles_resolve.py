@@ -31,6 +31,24 @@ def test_a_named_trip_is_its_catalog_trip_under_its_own_name():
     np.testing.assert_array_equal(cyc.speed_mps, trip.speed_mps)
 
 
+def test_named_trips_reads_each_version_of_the_cycle_files_and_hands_out_copies(tmp_path, monkeypatch):
+    import hevems_cli.catalog as catalog
+
+    (tmp_path / "cycle").mkdir()
+    (tmp_path / "cycle" / "udds.yaml").write_text("name: udds\nkind: standard\n")
+    named = tmp_path / "cycle" / "mine.yaml"
+    named.write_text("name: mine\nkind: catalog\ntrip_id: trip_a\n")
+    monkeypatch.setattr(catalog, "CONF_DIR", tmp_path)
+    first = catalog.named_trips()
+    assert first == {"mine": {"name": "mine", "kind": "catalog", "trip_id": "trip_a"}}
+    first["mine"]["trip_id"] = "changed by the caller"
+    assert catalog.named_trips()["mine"]["trip_id"] == "trip_a"
+    named.write_text("name: mine\nkind: catalog\ntrip_id: trip_bb\n")  # an edited file is read again
+    assert catalog.named_trips()["mine"]["trip_id"] == "trip_bb"
+    (tmp_path / "cycle" / "other.yaml").write_text("name: other\nkind: catalog\ntrip_id: trip_c\n")
+    assert set(catalog.named_trips()) == {"mine", "other"}
+
+
 def test_a_trip_id_is_that_trip():
     tid = str(read_catalog(SHIPPED)["trip_id"].iloc[0])
     cyc = resolve_cycle(tid, SHIPPED)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -168,6 +169,32 @@ def test_paper_variants_counts_one_tiny_run_per_variant(tmp_path, monkeypatch):
     assert [r["signal"] for r in runs] == ["base", "n1"]
     # agent.n_step=1 is the default: the same seed gives the same run, so the variant's keys reach the run
     assert runs[0]["final_gap_pct"] == runs[1]["final_gap_pct"] and math.isfinite(runs[0]["final_gap_pct"])
+
+
+# ---- the trees of the A/B probes ----------------------------------------------------------------
+
+def test_a_trees_path_imports_its_own_stage_layer(tmp_path):
+    import subprocess
+
+    from hevems_dev.probes._turns import tree_pythonpath
+
+    tree = tmp_path / "tree"
+    for pkg in ("hevems_cli", "pipelines"):
+        (tree / pkg).mkdir(parents=True)
+        (tree / pkg / "__init__.py").write_text("")
+    code = "import hevems_cli, hevems_pipelines; print(hevems_cli.__file__); print(hevems_pipelines.__file__)"
+
+    def imported(pythonpath: str) -> list[str]:
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"PYTHONPATH": pythonpath}
+        res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                             check=True)
+        return [str(Path(p).resolve()) for p in res.stdout.split()]
+
+    # the tree alone: its hevems_cli, but the editable install's stage layer (this checkout's)
+    assert imported(str(tree))[1] == str(REPO / "pipelines" / "__init__.py")
+    assert imported(tree_pythonpath(str(tree))) == [str(tree / "hevems_cli" / "__init__.py"),
+                                                    str(tree / "pipelines" / "__init__.py")]
+    assert sorted(p.name for p in tree.iterdir()) == ["hevems_cli", "pipelines"]  # nothing written in it
 
 
 # ---- startup_ab ----------------------------------------------------------------------------------
