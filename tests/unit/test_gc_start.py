@@ -93,10 +93,13 @@ def test_hev_leaves_an_in_process_caller_collecting(collector, args, tmp_path):
     assert (gc.get_freeze_count() > frozen) is ran
 
 
-def test_a_stage_task_unpickled_in_a_job_process_pauses_and_its_end_resumes(collector):
+def test_a_stage_task_unpickled_in_a_job_process_pauses_and_its_end_resumes(collector, monkeypatch):
     import pickle
 
     from hevems_pipelines.runner import StageTask
+
+    def ends_before_its_run(self, cfg):
+        raise RuntimeError("the job ended before its run")
 
     gc.enable()
     same = pickle.loads(pickle.dumps(StageTask("dp")))  # a copy where it was made: nothing paused
@@ -105,6 +108,7 @@ def test_a_stage_task_unpickled_in_a_job_process_pauses_and_its_end_resumes(coll
     task.made_in_pid = -1  # as if made by the launcher's process
     job = pickle.loads(pickle.dumps(task))
     assert not gc.isenabled()  # until the job's run settles it
-    with pytest.raises(ValueError, match="HydraConfig was not set"):  # no Hydra job: it ends before its run
+    monkeypatch.setattr(StageTask, "_job", ends_before_its_run)
+    with pytest.raises(RuntimeError, match="ended before its run"):
         job(None)
     assert gc.isenabled()
