@@ -43,7 +43,8 @@ def test_a_pause_collects_nothing_and_settle_freezes_what_it_left(collector):
     assert during() is not None  # nothing collected while paused
     frozen_before = gc.get_freeze_count()
     gc_start.settle()
-    assert gc.isenabled() and gc.get_freeze_count() > frozen_before
+    # (the count of frozen objects also falls as frozen objects are freed by their reference counts)
+    assert gc.isenabled() and gc.get_freeze_count() > frozen_before + 1000
     # the start-up's garbage is frozen with the survivors (no full collection of the heap to free
     # it); what is allocated from here on is collected as ever
     after = _cycle()
@@ -51,7 +52,7 @@ def test_a_pause_collects_nothing_and_settle_freezes_what_it_left(collector):
     assert during() is not None and after() is None
     frozen = gc.get_freeze_count()
     gc_start.settle()  # a second settle has no pause to end: nothing more is frozen
-    assert gc.get_freeze_count() == frozen and gc.isenabled()
+    assert gc.get_freeze_count() <= frozen and gc.isenabled()
 
 
 def test_settle_and_resume_without_a_pause_change_nothing(collector):
@@ -60,7 +61,7 @@ def test_settle_and_resume_without_a_pause_change_nothing(collector):
         frozen = gc.get_freeze_count()
         gc_start.settle()
         gc_start.resume()
-        assert gc.isenabled() is enabled and gc.get_freeze_count() == frozen
+        assert gc.isenabled() is enabled and gc.get_freeze_count() <= frozen
 
 
 def test_a_pause_where_the_collector_is_off_leaves_it_off(collector):
@@ -75,7 +76,7 @@ def test_resume_ends_a_pause_without_freezing(collector):
     gc_start.pause()
     frozen = gc.get_freeze_count()
     gc_start.resume()
-    assert gc.isenabled() and gc.get_freeze_count() == frozen
+    assert gc.isenabled() and gc.get_freeze_count() <= frozen
 
 
 @pytest.mark.parametrize("args", [["simulate", "cycle=nycc", "plots=false", "tracking.enabled=false"],
