@@ -20,8 +20,8 @@ def _config_store_copy(store: ConfigStore, memo: dict) -> ConfigStore:
     """A deep copy of the ConfigStore singleton is the singleton. Hydra copies its config repository at
     the start of every composition (`CachingConfigRepository`, so that setting up the search path leaves
     the original alone), and with it the store and every schema in it: 40 of a 140 ms composition
-    with every stage's schema stored (measured; 28 % of each `hev` run's composition, of each of
-    `compose_typed`'s). Nothing changes the store during a composition (`ConfigStore.load` hands
+    with every stage's schema stored (measured with `compose_typed`; a single `hev` run stores one
+    schema, and its copy is smaller). Nothing changes the store during a composition (`ConfigStore.load` hands
     out a copy of the node it holds), and the config sources Hydra makes afresh use the singleton."""
     return store
 
