@@ -51,13 +51,26 @@ def pytest_sessionstart(session):
     warm_up(log=reporter.write_line if reporter is not None else print)
 
 
-def pytest_collection_finish(session):
-    """The collected test modules and what they imported (torch, pandas, MLflow...) are frozen out of
-    the cyclic collector's sight, as `hev` does after its start-up (hevems_cli/gc_start.py): else
-    every full collection of a worker scans that heap again (measured in a heap of 420,000 objects:
-    the collector took 26 ms of a 127 ms Hydra composition, 6 ms with the heap frozen)."""
-    gc.collect()
-    gc.freeze()
+@pytest.hookimpl(wrapper=True)
+def pytest_collection(session):
+    """The cyclic collector is off while a worker collects, and the collected test modules and what
+    they imported (torch, pandas, MLflow...) are then frozen out of its sight, as `hev` does around
+    its start-up (hevems_cli/gc_start.py).
+
+    Off: importing the test modules builds a heap of about a million objects that lives to the end,
+    and the collector scanned it eight times on the way (measured: 1.8-2.0 CPU-s of each worker's
+    collection, `gc.callbacks`). Frozen: else every full collection of a worker scans that heap
+    again (measured in a heap of 420,000 objects: the collector took 26 ms of a 127 ms Hydra
+    composition, 6 ms with the heap frozen)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return (yield)
+    finally:
+        gc.collect()
+        gc.freeze()
+        if enabled:
+            gc.enable()
 
 
 def _long(item) -> bool:
