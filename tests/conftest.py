@@ -61,16 +61,16 @@ def pytest_collection(session):
     and the collector scanned it eight times on the way (measured: 1.8-2.0 CPU-s of each worker's
     collection, `gc.callbacks`). Frozen: else every full collection of a worker scans that heap
     again (measured in a heap of 420,000 objects: the collector took 26 ms of a 127 ms Hydra
-    composition, 6 ms with the heap frozen)."""
-    enabled = gc.isenabled()
-    gc.disable()
+    composition, 6 ms with the heap frozen). The collection's own cyclic garbage is freed first."""
+    from hevems_cli import gc_start
+
+    gc_start.pause()
     try:
         return (yield)
     finally:
         gc.collect()
         gc.freeze()
-        if enabled:
-            gc.enable()
+        gc_start.resume()
 
 
 def _long(item) -> bool:
