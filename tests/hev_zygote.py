@@ -11,7 +11,10 @@ stdin/stdout/stderr, working directory and environment.
 What a forked `hev` shares with a fresh one: everything a test can see from outside, and the
 interpreter state after importing those modules (the zygote runs no `hev` code, starts no Python
 thread and opens no store before it forks; the allocator threads that importing pandas and pyarrow
-starts in any process are native and fork-aware, as for multiprocessing's `fork`). What differs,
+starts in any process are native and fork-aware, as for multiprocessing's `fork`). The zygote also
+loads the package's numba kernels from numba's on-disk cache (`load_cached_kernels`: nothing is
+compiled, and the `parallel=True` kernels are left to the child, whose threading layer must not be
+started before a fork), which a fresh process does on each kernel's first call. What differs,
 and so stays with a fresh process (`HEV`):
 - imports: what a process imports, and what importing costs (tests/integration/test_startup.py);
 - a process group or session of its own (`start_new_session`, `os.killpg`), resource limits and
@@ -96,8 +99,42 @@ def _preimport() -> dict:
     from sqlalchemy.orm import configure_mappers
 
     configure_mappers()  # MLflow's store does this on first use: ~1.4 s of CPU
+    load_cached_kernels()
     assert threading.active_count() == 1, f"a thread started at import: {threading.enumerate()}"
     return {k: v for k, v in os.environ.items() if before.get(k) != v}
+
+
+def load_cached_kernels() -> int:
+    """Load every signature numba's on-disk cache holds for the package's cached kernels (those
+    tests/numba_warmup.py fills); the number loaded. A fresh process loads a kernel from that cache
+    on its first call of each signature, 20-80 ms apiece, so each forked `hev` would pay that again
+    for each kernel its stage calls. Only entries whose index key matches the kernel's current code
+    and this machine are loaded, so nothing is compiled here; a signature the cache lacks is
+    compiled where it is met, as in a fresh process."""
+    import importlib
+    import importlib.util
+
+    from numba.core.dispatcher import Dispatcher
+
+    spec = importlib.util.spec_from_file_location("_hev_numba_warmup", TESTS / "numba_warmup.py")
+    warmup = importlib.util.module_from_spec(spec)  # by path: the repository root stays off sys.path
+    spec.loader.exec_module(warmup)
+    loaded = 0
+    for src in warmup.warmed_sources():
+        module = importlib.import_module(".".join(src.relative_to(warmup.ROOT).with_suffix("").parts))
+        for kernel in vars(module).values():
+            if (not isinstance(kernel, Dispatcher) or kernel.py_func.__module__ != module.__name__
+                    or kernel.targetoptions.get("parallel")):
+                continue
+            index = getattr(kernel._cache, "_cache_file", None)  # None: a kernel without cache=True
+            if index is None:
+                continue
+            codegen = kernel.targetctx.codegen()
+            for key in index._load_index():
+                if key == kernel._cache._index_key(key[0], codegen):
+                    kernel.compile(key[0])
+                    loaded += 1
+    return loaded
 
 
 def _read_request(conn: socket.socket) -> tuple[dict, list[int]]:

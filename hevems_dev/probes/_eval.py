@@ -21,14 +21,14 @@ def register(name: str, factory, colour: str = "tab:green") -> None:
     baselines.BASELINES[name] = baselines.Baseline(name, colour, baselines.policy_baseline(factory))
 
 
-def eval_cycles(cycles: list[str], out: Path) -> None:
-    """`hev eval` (tracking off, no figures) on each cycle, into out/<cycle name>/."""
+def eval_cycles(cycles: list[str], out: Path, overrides: list[str] = ()) -> None:
+    """`hev eval` (tracking off, no figures, then `overrides`) on each cycle, into out/<cycle name>/."""
     from hevems_pipelines.runner import run_hydra
 
     for cyc in cycles:
         print("==", cyc, flush=True)
         try:
             run_hydra("eval", [*cycle_args(cyc), "tracking.enabled=false", f"hydra.run.dir={Path(out) / Path(cyc).stem}",
-                               "eval.plots=false"])
+                               "eval.plots=false", *overrides])
         except SystemExit as e:  # the stage exits; go on with the next cycle
             print("exit", e)

@@ -42,10 +42,11 @@ def variant_name(v: tuple[float, ...]) -> str:
             + (f"_hi{v[4]:g}x{v[5]:g}" if len(v) > 5 else ""))
 
 
-def main(argv: list[str], cycles: list[str] | None = None, out: Path = OUT) -> None:
+def main(argv: list[str], cycles: list[str] | None = None, out: Path = OUT, overrides: list[str] = ()) -> None:
+    """`overrides`: more `hev eval` overrides (the tests' coarser SDP grid)."""
     for v in (tuple(float(x) for x in a.split(",")) for a in argv):
         register(variant_name(v), signal_policy(*v))
-    eval_cycles(cycles or os.environ.get("CYCLES", "cycle2").split(","), out)
+    eval_cycles(cycles or os.environ.get("CYCLES", "cycle2").split(","), out, overrides)
 
 
 if __name__ == "__main__":

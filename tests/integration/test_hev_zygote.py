@@ -3,6 +3,7 @@ process does, on the outputs, the exit status and the signals that the tests usi
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -110,3 +111,45 @@ def test_an_environment_it_cannot_serve_gets_the_real_hev(tmp_path):
     finally:
         proc.kill()
         proc.wait()
+
+
+LOAD_KERNELS = """
+import json
+import sys
+from numba.core import event
+from hevems_cli.dp import kernel as dp_kernel
+from tests.inprocess import run_hev
+sys.path.insert(0, sys.argv[1])
+import hev_zygote
+
+# at least these signatures are in the cache (compiled here if it is cold)
+assert run_hev("simulate", "cycle=nycc", "tracking.enabled=false", "plots=false",
+               f"hydra.run.dir={sys.argv[2]}", cwd=sys.argv[2]).returncode == 0
+compiled = []
+
+class Compiles(event.Listener):
+    def on_start(self, e):
+        compiled.append(e.data["dispatcher"].py_func.__qualname__)
+
+    def on_end(self, e):
+        pass
+
+with event.install_listener("numba:compile", Compiles()):
+    loaded = hev_zygote.load_cached_kernels()
+print(json.dumps({"loaded": loaded, "compiled": compiled, "parallel": len(dp_kernel.backward_numba.overloads)}))
+"""
+
+
+def test_the_zygote_loads_cached_kernels_compiles_none_and_leaves_the_parallel_ones(tmp_path):
+    """What the zygote does before it forks (tests/hev_zygote.py, `load_cached_kernels`), in a
+    fresh interpreter: it loads kernels from numba's cache, compiles nothing, and leaves the
+    `parallel=True` kernels (DP's backward pass) to the forked process."""
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", LOAD_KERNELS, str(Path(__file__).parents[1]), str(tmp_path)],
+                         cwd=Path(__file__).parents[2], capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, HEV_NO_PROGRESS="1"))
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    # the simulation's own kernels at least; none compiled; DP's parallel backward pass not loaded
+    assert got["loaded"] >= 3 and got["compiled"] == [] and got["parallel"] == 0, got

@@ -39,7 +39,7 @@ def tracking_server(tmp_path_factory):
 
 
 def _hev(args: list[str], cwd: Path, url: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, MLFLOW_TRACKING_URI=url, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
+    env = dict(os.environ, MLFLOW_TRACKING_URI=url)  # the worker's own environment else: the zygote serves it
     return subprocess.run([*HEV_FAST, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 

@@ -32,6 +32,9 @@ from hevems_dev.probes import (
 )
 
 REPO = Path(__file__).resolve().parents[3]
+# the SDP of `hev eval`'s `sdp` method on two trips and a coarse grid, as tests/numba_warmup.py runs it
+SDP_COARSE = ["driver.trips=[cmap_4112082_1_20070703T072005,cmap_4112082_1_20070703T134035]", "sdp.soc_step=0.02",
+              "sdp.pe_step_w=4000", "sdp.tol_g=2"]
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +92,9 @@ def test_signal_argmin_runs_hev_eval_with_its_method(tmp_path, monkeypatch, regi
 
     monkeypatch.chdir(tmp_path)
     csv = short_cycle_csv(tmp_path)
-    signal_argmin.main(["1,2000,0.0075"], cycles=[str(csv)], out=tmp_path / "runs")
+    # the `sdp` method on two trips and a coarse grid (6 of its 12 CPU-s were the default SDP's
+    # solve); DP keeps its default grid, as the assertion below compares against it
+    signal_argmin.main(["1,2000,0.0075"], cycles=[str(csv)], out=tmp_path / "runs", overrides=SDP_COARSE)
     methods = json.loads((tmp_path / "runs" / "short" / "summary.json").read_text())["methods"]
     assert {"dp", "s1_k2000_o0.0075"} <= set(methods)
     r, dp = methods["s1_k2000_o0.0075"], methods["dp"]
