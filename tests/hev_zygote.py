@@ -107,10 +107,12 @@ def _preimport() -> dict:
 def load_cached_kernels() -> int:
     """Load every signature numba's on-disk cache holds for the package's cached kernels (those
     tests/numba_warmup.py fills); the number loaded. A fresh process loads a kernel from that cache
-    on its first call of each signature, 20-80 ms apiece, so each forked `hev` would pay that again
-    for each kernel its stage calls. Only entries whose index key matches the kernel's current code
-    and this machine are loaded, so nothing is compiled here; a signature the cache lacks is
-    compiled where it is met, as in a fresh process."""
+    on its first call of each signature, and each forked `hev` paid that again for each kernel its
+    stage calls (measured: about 0.45 CPU-s a forked stage; loading all 60 signatures here costs
+    1.0 CPU-s). Only entries whose index key matches the kernel's current code and this machine
+    are loaded, so nothing is compiled here; a signature the cache lacks is compiled where it is
+    met, as in a fresh process. The `parallel=True` kernels are skipped: loading one starts
+    numba's OpenMP threading layer, and a fork after that aborts the child."""
     import importlib
     import importlib.util
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from hevems_cli.evaluation import baselines
@@ -21,7 +22,7 @@ def register(name: str, factory, colour: str = "tab:green") -> None:
     baselines.BASELINES[name] = baselines.Baseline(name, colour, baselines.policy_baseline(factory))
 
 
-def eval_cycles(cycles: list[str], out: Path, overrides: list[str] = ()) -> None:
+def eval_cycles(cycles: list[str], out: Path, overrides: Sequence[str] = ()) -> None:
     """`hev eval` (tracking off, no figures, then `overrides`) on each cycle, into out/<cycle name>/."""
     from hevems_pipelines.runner import run_hydra
 

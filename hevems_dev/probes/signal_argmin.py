@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -42,7 +43,7 @@ def variant_name(v: tuple[float, ...]) -> str:
             + (f"_hi{v[4]:g}x{v[5]:g}" if len(v) > 5 else ""))
 
 
-def main(argv: list[str], cycles: list[str] | None = None, out: Path = OUT, overrides: list[str] = ()) -> None:
+def main(argv: list[str], cycles: list[str] | None = None, out: Path = OUT, overrides: Sequence[str] = ()) -> None:
     """`overrides`: more `hev eval` overrides (the tests' coarser SDP grid)."""
     for v in (tuple(float(x) for x in a.split(",")) for a in argv):
         register(variant_name(v), signal_policy(*v))
