@@ -32,7 +32,10 @@ KERNEL_ROOTS = ("hevems_cli",)
 
 _UNTRACKED = ["tracking.enabled=false"]
 _COARSE_DP = ["dp.soc_step=0.01", "dp.pe_step_w=2000"]
-_SDP_TRIPS = "driver.trips=[cmap_4112082_1_20070703T072005,cmap_4112082_1_20070703T134035]"
+# an SDP of two trips on a coarse grid (seconds, not the default's minutes of CPU); the lab probe
+# tests use it too (tests/integration/lab/test_dev_probes.py)
+SDP_COARSE = ("driver.trips=[cmap_4112082_1_20070703T072005,cmap_4112082_1_20070703T134035]", "sdp.soc_step=0.02",
+              "sdp.pe_step_w=4000", "sdp.tol_g=2")
 
 # two parts of about the same compile time (each compiles the model's functions, which both need)
 PARTS: tuple[tuple[tuple[str, ...], ...], ...] = (
@@ -40,7 +43,7 @@ PARTS: tuple[tuple[tuple[str, ...], ...], ...] = (
      ("simulate", "cycle=nycc", "controller=ecms", "plots=false", *_UNTRACKED),
      ("train", "experiment=smoke", "cycle=nycc", "agent=ddpg", "train.plots=false", *_UNTRACKED)),
     (("dp", "cycle=nycc", *_COARSE_DP, "dp.plots=false", *_UNTRACKED),
-     ("sdp", _SDP_TRIPS, "sdp.soc_step=0.02", "sdp.pe_step_w=4000", "sdp.tol_g=2", "cycle=nycc",
+     ("sdp", *SDP_COARSE, "cycle=nycc",
       "sdp.plots=false", *_UNTRACKED),
      # the expert's implied equivalence actions (env/factor_action.py)
      ("train", "experiment=smoke", "cycle=nycc", "agent=ddpg_expert", "train.plots=false", *_COARSE_DP,

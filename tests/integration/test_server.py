@@ -39,7 +39,7 @@ def tracking_server(tmp_path_factory):
 
 
 def _hev(args: list[str], cwd: Path, url: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, MLFLOW_TRACKING_URI=url)  # the worker's own environment else: the zygote serves it
+    env = dict(os.environ, MLFLOW_TRACKING_URI=url)  # nothing else changed, so the zygote forks it
     return subprocess.run([*HEV_FAST, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 

@@ -30,11 +30,9 @@ from hevems_dev.probes import (
     startup_ab,
     update_ab,
 )
+from tests.numba_warmup import SDP_COARSE
 
 REPO = Path(__file__).resolve().parents[3]
-# the SDP of `hev eval`'s `sdp` method on two trips and a coarse grid, as tests/numba_warmup.py runs it
-SDP_COARSE = ["driver.trips=[cmap_4112082_1_20070703T072005,cmap_4112082_1_20070703T134035]", "sdp.soc_step=0.02",
-              "sdp.pe_step_w=4000", "sdp.tol_g=2"]
 
 
 @pytest.fixture(scope="module")
